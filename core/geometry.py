@@ -1,0 +1,155 @@
+"""Planar geometry on arrays: ray casting against segments, distances, polygon tests.
+
+Frames and units, written down once for the whole project: the world frame is
+right-handed with +x east, +y north and +Z up; lengths are metres, angles are
+radians measured counter-clockwise from +x. A robot pose is ``(x, y, theta)``.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+_EPS = 1e-12
+
+
+@dataclass(frozen=True)
+class RayHits:
+    """Nearest hit of each ray.
+
+    Attributes:
+        distance: (R,) float64, metres along the ray to the hit, ``inf`` for no hit.
+        segment: (R,) int64, index of the segment hit, -1 for no hit.
+        u: (R,) float64, position of the hit along the segment, 0 at ``a`` and 1 at ``b``.
+    """
+
+    distance: np.ndarray
+    segment: np.ndarray
+    u: np.ndarray
+
+
+def cast_rays(
+    origins: np.ndarray,
+    directions: np.ndarray,
+    seg_a: np.ndarray,
+    seg_b: np.ndarray,
+    max_range: float = np.inf,
+) -> RayHits:
+    """Cast every ray against every segment at once and keep the nearest hit.
+
+    Args:
+        origins: (R, 2) or (2,) ray origins, metres.
+        directions: (R, 2) unit direction vectors.
+        seg_a, seg_b: (W, 2) segment end points, metres.
+        max_range: hits farther than this are ignored (metres).
+
+    Returns:
+        The nearest hit per ray (see :class:`RayHits`).
+    """
+    directions = np.asarray(directions, dtype=np.float64)
+    origins = np.asarray(origins, dtype=np.float64)
+    if origins.ndim == 1:
+        origins = origins[None]
+    n_rays = directions.shape[0]
+    if seg_a.shape[0] == 0:
+        return RayHits(np.full(n_rays, np.inf), np.full(n_rays, -1, np.int64), np.zeros(n_rays))
+    ex, ey = seg_b[:, 0] - seg_a[:, 0], seg_b[:, 1] - seg_a[:, 1]  # (W,)
+    dx, dy = directions[:, 0:1], directions[:, 1:2]  # (R, 1)
+    # Solve origin + t * d = a + u * e with Cramer's rule, kept as numerators over a
+    # positive denominator so that the tests need no division (and no warnings).
+    denom = dx * ey - dy * ex  # (R, W)
+    rx = seg_a[:, 0] - origins[:, 0:1]
+    ry = seg_a[:, 1] - origins[:, 1:2]
+    sign = np.where(denom < 0.0, -1.0, 1.0)
+    t_num = (rx * ey - ry * ex) * sign
+    u_num = (rx * dy - ry * dx) * sign
+    denom = np.abs(denom)
+    valid = (denom > _EPS) & (t_num > 1e-9 * denom) & (u_num >= 0.0) & (u_num <= denom)
+    if np.isfinite(max_range):
+        valid &= t_num <= max_range * denom
+    safe = np.where(valid, denom, 1.0)
+    t = np.where(valid, t_num / safe, np.inf)
+    nearest = np.argmin(t, axis=1)
+    rows = np.arange(n_rays)
+    distance = t[rows, nearest]
+    hit = np.isfinite(distance)
+    return RayHits(
+        distance=distance,
+        segment=np.where(hit, nearest, -1).astype(np.int64),
+        u=np.where(hit, u_num[rows, nearest] / safe[rows, nearest], 0.0),
+    )
+
+
+def point_segment_distance(points: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray) -> np.ndarray:
+    """Distance from each point to each segment.
+
+    Args:
+        points: (P, 2) metres.
+        seg_a, seg_b: (W, 2) segment end points.
+
+    Returns:
+        (P, W) distances in metres.
+    """
+    points = np.atleast_2d(np.asarray(points, dtype=np.float64))
+    edge = seg_b - seg_a
+    length_sq = np.maximum(np.einsum("ij,ij->i", edge, edge), _EPS)
+    rel = points[:, None, :] - seg_a[None, :, :]
+    s = np.clip(np.einsum("pwk,wk->pw", rel, edge) / length_sq, 0.0, 1.0)
+    closest = seg_a[None] + s[..., None] * edge[None]
+    return np.linalg.norm(points[:, None, :] - closest, axis=-1)
+
+
+def segments_intersect(p1: np.ndarray, p2: np.ndarray, q1: np.ndarray, q2: np.ndarray) -> bool:
+    """Whether the closed segments p1-p2 and q1-q2 properly cross (touching ends excluded)."""
+
+    def orient(a: np.ndarray, b: np.ndarray, c: np.ndarray) -> float:
+        return float((b[0] - a[0]) * (c[1] - a[1]) - (b[1] - a[1]) * (c[0] - a[0]))
+
+    d1, d2 = orient(q1, q2, p1), orient(q1, q2, p2)
+    d3, d4 = orient(p1, p2, q1), orient(p1, p2, q2)
+    return (d1 * d2 < -_EPS) and (d3 * d4 < -_EPS)
+
+
+def polygon_self_intersects(polygon: np.ndarray) -> tuple[int, int] | None:
+    """The first pair of non-adjacent edges of a closed polygon that cross, or None.
+
+    Args:
+        polygon: (V, 2) vertices in order; the last edge closes back to vertex 0.
+    """
+    n = len(polygon)
+    for i in range(n):
+        for j in range(i + 2, n):
+            if i == 0 and j == n - 1:
+                continue  # adjacent through the closing edge
+            if segments_intersect(
+                polygon[i], polygon[(i + 1) % n], polygon[j], polygon[(j + 1) % n]
+            ):
+                return i, j
+    return None
+
+
+def points_in_polygon(points: np.ndarray, polygon: np.ndarray) -> np.ndarray:
+    """Even-odd rule point-in-polygon test.
+
+    Args:
+        points: (P, 2).
+        polygon: (V, 2) closed implicitly.
+
+    Returns:
+        (P,) bool.
+    """
+    points = np.atleast_2d(np.asarray(points, dtype=np.float64))
+    x, y = points[:, 0:1], points[:, 1:2]
+    vx, vy = polygon[:, 0][None], polygon[:, 1][None]
+    nx, ny = np.roll(polygon[:, 0], -1)[None], np.roll(polygon[:, 1], -1)[None]
+    crosses = (vy > y) != (ny > y)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        x_at = vx + (y - vy) * (nx - vx) / (ny - vy)
+    inside = crosses & (x < x_at)
+    return (np.count_nonzero(inside, axis=1) % 2) == 1
+
+
+def wrap_angle(angle: np.ndarray | float) -> np.ndarray | float:
+    """Wrap angles to [-pi, pi)."""
+    return (np.asarray(angle) + np.pi) % (2.0 * np.pi) - np.pi

@@ -1,0 +1,242 @@
+"""ORM models: maps, labelled occupancy-grid examples and camera examples.
+
+Units: positions in metres, angles in radians, in the world frame (+Z up, x forward).
+The *true* pose and the oracle's columns are hidden truth for evaluation; the
+learners only ever see the grid or image, the odometric pose and the labels.
+Blob layouts are documented in :mod:`storage.blobs`.
+"""
+
+from __future__ import annotations
+
+from datetime import UTC, datetime
+from typing import Any
+
+import numpy as np
+import numpy.typing as npt
+from sqlalchemy import (
+    CheckConstraint,
+    DateTime,
+    Dialect,
+    Float,
+    ForeignKey,
+    Integer,
+    LargeBinary,
+    MetaData,
+    String,
+    Text,
+    TypeDecorator,
+)
+from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
+
+from core.labels import DIRECTIONS, FEATURES
+from storage.blobs import GRID_NBYTES, IMAGE_NBYTES, decode_grid, decode_image
+
+LABELLERS: tuple[str, ...] = ("human", "oracle")
+"""Who labelled an example; ``None`` while it is unlabelled."""
+
+SOURCES: tuple[str, ...] = ("live", "collect", "experiment")
+"""How a grid example was recorded: the live session, a collection job, an experiment."""
+
+CAMERA_LABELS: tuple[str, ...] = ("left", "front", "right", "far", "near", "very_near")
+"""The six multi-label booleans of a camera example, in index order 0..5."""
+
+NAMING_CONVENTION = {
+    "ix": "ix_%(column_0_label)s",
+    "uq": "uq_%(table_name)s_%(column_0_name)s",
+    "ck": "ck_%(table_name)s_%(constraint_name)s",
+    "fk": "fk_%(table_name)s_%(column_0_name)s_%(referred_table_name)s",
+    "pk": "pk_%(table_name)s",
+}
+
+
+def utc_now() -> datetime:
+    """The current time, timezone-aware in UTC."""
+    return datetime.now(UTC)
+
+
+class UTCDateTime(TypeDecorator[datetime]):
+    """A timestamp stored in UTC and always read back timezone-aware.
+
+    SQLite keeps no offset, so values are converted to UTC on the way in and
+    tagged UTC on the way out; naive datetimes are refused rather than guessed.
+    """
+
+    impl = DateTime(timezone=True)
+    cache_ok = True
+
+    def process_bind_param(self, value: datetime | None, dialect: Dialect) -> datetime | None:
+        """Convert to UTC; refuse naive datetimes."""
+        if value is None:
+            return None
+        if value.tzinfo is None:
+            raise ValueError(f"naive datetime {value!r}: timestamps must be timezone-aware")
+        return value.astimezone(UTC)
+
+    def process_result_value(self, value: Any, dialect: Dialect) -> datetime | None:
+        """Tag naive values (SQLite) as UTC; normalise aware ones to UTC."""
+        if value is None:
+            return None
+        if value.tzinfo is None:
+            return value.replace(tzinfo=UTC)
+        return value.astimezone(UTC)
+
+
+def _one_of(column: str, values: tuple[str, ...]) -> str:
+    """SQL for ``column IN (...)``, true also when the column is NULL."""
+    quoted = ", ".join(f"'{value}'" for value in values)
+    return f"{column} IN ({quoted})"
+
+
+class Base(DeclarativeBase):
+    """Declarative base with a naming convention so constraints have stable names."""
+
+    metadata = MetaData(naming_convention=NAMING_CONVENTION)
+
+
+class MapRow(Base):
+    """A world map file, identified by its name and by the SHA-256 of its JSON text."""
+
+    __tablename__ = "maps"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(128), unique=True)
+    sha256: Mapped[str] = mapped_column(String(64), unique=True)
+    """Hex SHA-256 of ``map_json`` encoded as UTF-8."""
+    map_json: Mapped[str] = mapped_column(Text)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utc_now)
+
+    def __repr__(self) -> str:
+        return f"MapRow(id={self.id!r}, name={self.name!r}, sha256={self.sha256[:12]!r}...)"
+
+
+class GridExample(Base):
+    """One local occupancy grid seen at a pose, with its four direction labels.
+
+    ``occupancy_logodds`` holds the ``(32, 32) float32`` log-odds grid as 4096
+    little-endian bytes; use :attr:`grid` for the array. ``label_<direction>``
+    columns are the learner's targets (one of ``FEATURES``); ``oracle_<direction>``
+    the simulator's truth, kept for evaluation only. An example is *labelled*
+    when ``labelled_at`` is set, and then all four label columns are set.
+    """
+
+    __tablename__ = "grid_examples"
+    __table_args__ = (
+        *(
+            CheckConstraint(_one_of(f"{kind}_{direction}", FEATURES), name=f"{kind}_{direction}")
+            for kind in ("label", "oracle")
+            for direction in DIRECTIONS
+        ),
+        CheckConstraint(_one_of("labeller", LABELLERS), name="labeller"),
+        CheckConstraint(_one_of("source", SOURCES), name="source"),
+        CheckConstraint(f"length(occupancy_logodds) = {GRID_NBYTES}", name="grid_nbytes"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    map_id: Mapped[int] = mapped_column(ForeignKey("maps.id"), index=True)
+    seed: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utc_now)
+    labeller: Mapped[str | None] = mapped_column(String(16))
+    labelled_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), index=True)
+    occupancy_logodds: Mapped[bytes] = mapped_column(LargeBinary)
+    true_x: Mapped[float] = mapped_column(Float)
+    true_y: Mapped[float] = mapped_column(Float)
+    true_theta: Mapped[float] = mapped_column(Float)
+    odom_x: Mapped[float] = mapped_column(Float)
+    odom_y: Mapped[float] = mapped_column(Float)
+    odom_theta: Mapped[float] = mapped_column(Float)
+    label_front: Mapped[str | None] = mapped_column(String(16))
+    label_left: Mapped[str | None] = mapped_column(String(16))
+    label_back: Mapped[str | None] = mapped_column(String(16))
+    label_right: Mapped[str | None] = mapped_column(String(16))
+    oracle_front: Mapped[str | None] = mapped_column(String(16))
+    oracle_left: Mapped[str | None] = mapped_column(String(16))
+    oracle_back: Mapped[str | None] = mapped_column(String(16))
+    oracle_right: Mapped[str | None] = mapped_column(String(16))
+    source: Mapped[str] = mapped_column(String(16))
+
+    map: Mapped[MapRow] = relationship()
+
+    @property
+    def grid(self) -> npt.NDArray[np.float32]:
+        """The ``(32, 32) float32`` log-odds grid (a fresh, writable copy)."""
+        return decode_grid(self.occupancy_logodds)
+
+    @property
+    def labels(self) -> dict[str, str | None]:
+        """``{direction: feature or None}`` in ``DIRECTIONS`` order."""
+        return {direction: getattr(self, f"label_{direction}") for direction in DIRECTIONS}
+
+    @property
+    def oracle_labels(self) -> dict[str, str | None]:
+        """The oracle's ``{direction: feature or None}`` in ``DIRECTIONS`` order."""
+        return {direction: getattr(self, f"oracle_{direction}") for direction in DIRECTIONS}
+
+    @property
+    def true_pose(self) -> tuple[float, float, float]:
+        """``(x m, y m, theta rad)`` in the world frame; hidden from learners."""
+        return (self.true_x, self.true_y, self.true_theta)
+
+    @property
+    def odom_pose(self) -> tuple[float, float, float]:
+        """The odometric estimate ``(x m, y m, theta rad)``."""
+        return (self.odom_x, self.odom_y, self.odom_theta)
+
+    def __repr__(self) -> str:
+        return f"GridExample(id={self.id!r}, map_id={self.map_id!r}, labeller={self.labeller!r})"
+
+
+class CameraExample(Base):
+    """One ``(100, 100, 3) uint8`` RGB camera image with the trash-can multi-labels.
+
+    ``image`` holds 30000 bytes (row-major, rows top to bottom, RGB interleaved);
+    use :attr:`image_rgb` for the array. ``label_<name>`` for ``CAMERA_LABELS`` are
+    NULL until labelled. ``can_bearing_rad`` (counter-clockwise from the robot's
+    heading) and ``can_distance_m`` are hidden truth.
+    """
+
+    __tablename__ = "camera_examples"
+    __table_args__ = (
+        CheckConstraint(_one_of("labeller", LABELLERS), name="labeller"),
+        CheckConstraint(f"length(image) = {IMAGE_NBYTES}", name="image_nbytes"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    map_id: Mapped[int] = mapped_column(ForeignKey("maps.id"), index=True)
+    seed: Mapped[int] = mapped_column(Integer)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utc_now)
+    labeller: Mapped[str | None] = mapped_column(String(16))
+    labelled_at: Mapped[datetime | None] = mapped_column(UTCDateTime(), index=True)
+    image: Mapped[bytes] = mapped_column(LargeBinary)
+    true_x: Mapped[float] = mapped_column(Float)
+    true_y: Mapped[float] = mapped_column(Float)
+    true_theta: Mapped[float] = mapped_column(Float)
+    can_position: Mapped[str | None] = mapped_column(String(64))
+    """Name of the trash can's position on the map; None on maps without a can."""
+    label_left: Mapped[bool | None] = mapped_column()
+    label_front: Mapped[bool | None] = mapped_column()
+    label_right: Mapped[bool | None] = mapped_column()
+    label_far: Mapped[bool | None] = mapped_column()
+    label_near: Mapped[bool | None] = mapped_column()
+    label_very_near: Mapped[bool | None] = mapped_column()
+    can_bearing_rad: Mapped[float | None] = mapped_column(Float)
+    can_distance_m: Mapped[float | None] = mapped_column(Float)
+
+    map: Mapped[MapRow] = relationship()
+
+    @property
+    def image_rgb(self) -> npt.NDArray[np.uint8]:
+        """The ``(100, 100, 3) uint8`` RGB image (a fresh, writable copy)."""
+        return decode_image(self.image)
+
+    @property
+    def labels(self) -> dict[str, bool | None]:
+        """``{name: bool or None}`` in ``CAMERA_LABELS`` order."""
+        return {name: getattr(self, f"label_{name}") for name in CAMERA_LABELS}
+
+    @property
+    def true_pose(self) -> tuple[float, float, float]:
+        """``(x m, y m, theta rad)`` in the world frame; hidden from learners."""
+        return (self.true_x, self.true_y, self.true_theta)
+
+    def __repr__(self) -> str:
+        return f"CameraExample(id={self.id!r}, map_id={self.map_id!r}, labeller={self.labeller!r})"

@@ -1,0 +1,46 @@
+"""Repository functions for maps, grid examples and camera examples.
+
+Every function takes ``*, session``, adds and flushes, and never commits: the
+caller owns the transaction (``with transaction(factory) as session: ...``).
+Poses are ``(x m, y m, theta rad)`` in the world frame.
+"""
+
+from storage.errors import InvalidLabel, MapConflict, NotFound
+from storage.repositories._common import MAX_PAGE, Pose
+from storage.repositories.cameras import (
+    add_camera_example,
+    get_camera_example,
+    list_camera_examples,
+    set_camera_labels,
+)
+from storage.repositories.grids import (
+    LabelCounts,
+    add_grid_example,
+    count_labels,
+    get_grid_example,
+    list_grid_examples,
+    load_grid_dataset,
+    set_grid_labels,
+)
+from storage.repositories.maps import get_or_create_map, map_digest
+
+__all__ = [
+    "MAX_PAGE",
+    "InvalidLabel",
+    "LabelCounts",
+    "MapConflict",
+    "NotFound",
+    "Pose",
+    "add_camera_example",
+    "add_grid_example",
+    "count_labels",
+    "get_camera_example",
+    "get_grid_example",
+    "get_or_create_map",
+    "list_camera_examples",
+    "list_grid_examples",
+    "load_grid_dataset",
+    "map_digest",
+    "set_camera_labels",
+    "set_grid_labels",
+]
