@@ -6,7 +6,6 @@ import numpy as np
 import pytest
 import torch
 
-from core.labels import DIRECTION_INDEX
 from core.learn.networks import (
     SharedQuadrantDetector,
     SingleOutputNets,
@@ -16,6 +15,7 @@ from core.learn.networks import (
     grid_to_input,
     quadrants_from_grid,
 )
+from core.perception import quadrants as perception_quadrants
 
 
 def random_quadrants(batch: int, seed: int = 0) -> torch.Tensor:
@@ -61,8 +61,10 @@ def test_trashcan_nets_map_400_pixels_to_6_logits(net_class: type[torch.nn.Modul
 def test_single_output_nets_share_nothing() -> None:
     nets = SingleOutputNets(hidden=4, generator=torch.Generator().manual_seed(0))
     nets(torch.ones(1, 400))[0, 2].backward()
-    touched = [any(p.grad is not None and p.grad.abs().sum() > 0 for p in net.parameters())
-               for net in nets.nets]
+    touched = [
+        any(p.grad is not None and p.grad.abs().sum() > 0 for p in net.parameters())
+        for net in nets.nets
+    ]
     assert touched == [False, False, True, False, False, False]
 
 
@@ -91,28 +93,18 @@ def test_grid_to_input_maps_logodds_to_minus_one_one() -> None:
     torch.testing.assert_close(values, 2 * torch.sigmoid(logodds) - 1)
 
 
-def test_quadrants_rotate_each_direction_to_face_forward() -> None:
-    # One occupied cell far forward (i = 31) and far left (j = 31) of the robot.
-    grid = torch.zeros(1, 32, 32)
-    grid[0, 31, 31] = 1.0
-    quadrants = quadrants_from_grid(grid)[0]
-    assert quadrants.shape == (4, 16, 32)
-
-    def where(direction: str) -> tuple[int, int] | None:
-        cells = np.argwhere(quadrants[DIRECTION_INDEX[direction]].numpy() > 0)
-        return tuple(cells[0]) if len(cells) else None
-
-    assert where("front") == (15, 31)  # far away, on the front view's left edge
-    assert where("left") == (15, 0)  # far away, on the left view's right edge (= forward)
-    assert where("back") is None
-    assert where("right") is None
+def test_torch_quadrants_match_perception_quadrants() -> None:
+    grids = np.random.default_rng(5).normal(size=(3, 32, 32)).astype(np.float32)
+    expected = perception_quadrants(grids)
+    got = quadrants_from_grid(torch.from_numpy(grids)).numpy()
+    np.testing.assert_array_equal(got, expected)
 
 
 def test_quadrants_of_a_symmetric_wall_box_are_equal() -> None:
     grid = -torch.ones(1, 32, 32)
     grid[0, [0, 31], :] = 3.0
     grid[0, :, [0, 31]] = 3.0
-    quadrants = quadrants_from_grid(grid)[0]
-    for direction in range(1, 4):
-        torch.testing.assert_close(quadrants[direction], quadrants[0])
-    assert bool((quadrants[0, 15] == 3.0).all())  # the far row of every view is the wall
+    quads = quadrants_from_grid(grid)[0]
+    for k in range(1, 4):
+        assert torch.equal(quads[k], quads[0])
+    assert (quads[0, 0] == 3.0).all()  # row 0 is the far edge of each half-grid

@@ -85,7 +85,7 @@ def test_weight_decay_pulls_weights_to_zero() -> None:
         optimizer.zero_grad()
         (0.0 * weights).sum().backward()
         optimizer.step()
-    assert abs(float(weights)) < 1e-3
+    assert abs(float(weights.detach())) < 1e-3
 
 
 def test_quickprop_decreases_the_loss_of_a_small_mlp() -> None:

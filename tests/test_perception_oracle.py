@@ -59,7 +59,7 @@ def test_a_door_too_far_is_not_a_door():
     # At (11, 7.5) it is 2.5 m away: no longer reported.
     assert names(oracle_features(office(), (11.0, 7.5, NORTH)))[2] != "door"
     # A door along the robot's line of travel, in a wall parallel to it, is not ahead.
-    assert names(oracle_features(office(), (9.0, 4.6, EAST)))[0] == "opening"
+    assert names(oracle_features(office(), (9.5, 4.6, EAST)))[0] == "opening"
 
 
 TINY_MAP = {
@@ -74,8 +74,14 @@ TINY_MAP = {
         {"id": "r_east", "a": [6, 4], "b": [6, 2]},
     ],
     "doors": [
-        {"id": "d", "wall": "north", "center": [5, 2], "width": 0.9, "open": False,
-         "leads_to": "R"},
+        {
+            "id": "d",
+            "wall": "north",
+            "center": [5, 2],
+            "width": 0.9,
+            "open": False,
+            "leads_to": "R",
+        },
     ],
     "rooms": [
         {"name": "C", "kind": "corridor", "polygon": [[0, 0], [10, 0], [10, 2], [0, 2]]},
@@ -108,7 +114,9 @@ def test_a_door_hidden_behind_a_screen_is_not_a_door():
 
 @settings(max_examples=50, deadline=None)
 @given(
-    st.floats(3.4, 32.6), st.floats(3.4, 4.6), st.floats(-np.pi, np.pi),
+    st.floats(3.4, 32.6),
+    st.floats(3.4, 4.6),
+    st.floats(-np.pi, np.pi),
 )
 def test_turning_left_by_90_degrees_shifts_the_directions(x, y, theta):
     world = office()

@@ -103,10 +103,8 @@ def yellow_mask(
     """
     hue, saturation, intensity = hsi[..., 0], hsi[..., 1], hsi[..., 2]
     low, high = hue_range_deg
-    if low <= high:
-        hue_ok = (hue >= low) & (hue <= high)
-    else:
-        hue_ok = (hue >= low) | (hue <= high)
+    inside = (hue >= low) & (hue <= high)
+    hue_ok = inside if low <= high else (hue >= low) | (hue <= high)
     return hue_ok & (saturation > min_saturation) & (intensity > min_intensity)
 
 

@@ -18,9 +18,9 @@ and by the prediction helpers. Feature nets take occupancy grids in log-odds and
 them with :func:`grid_to_input` inside ``forward``. Initialisation draws only from an
 explicitly passed :class:`torch.Generator`, so two nets built from equal generators are equal.
 
-Grid frame (used by :func:`quadrants_from_grid`): ``grid[i, j]`` with ``i`` along the robot's
-+x (forward; larger ``i`` is further forward) and ``j`` along +y (left; larger ``j`` is further
-left); the robot sits at the centre, between indices 15 and 16 on both axes.
+Grid frame: that of :mod:`core.perception.grid` (row 0 the front edge, column 0 the left
+edge, the robot at the centre); :func:`quadrants_from_grid` cuts it exactly as
+:func:`core.perception.quadrants` does.
 """
 
 from __future__ import annotations
@@ -31,6 +31,7 @@ import torch
 from torch import Tensor, nn
 
 from core.labels import DIRECTIONS, FEATURES
+from core.perception.quadrants import QUADRANT_CELLS
 
 GRID_CELLS: int = 32
 """Cells along each side of the local occupancy grid (1024 cells)."""
@@ -62,23 +63,20 @@ def grid_to_input(occupancy_logodds: Tensor) -> Tensor:
 
 
 def quadrants_from_grid(grids: Tensor) -> Tensor:
-    """Split grids into the four overlapping quadrants, each rotated to face forward.
+    """Split grids into the four overlapping half-grids, each rotated to face forward.
 
-    Direction ``k`` (front, left, back, right) is the half-grid in that direction after
-    rotating the grid by ``-k * 90`` degrees, so every quadrant is seen as if it were in front:
-    row 0 of a quadrant is the row next to the robot, row 15 the farthest; columns run from
-    the quadrant's right (0) to its left (31).
+    The same cut as :func:`core.perception.quadrants` (one gather with its index
+    table), done in torch so that it runs inside the network.
 
     Args:
-        grids: (B, 32, 32) float, in the grid frame of the module docstring.
+        grids: (B, 32, 32) float, in the grid frame of :mod:`core.perception.grid`.
 
     Returns:
         (B, 4, 16, 32) float, same dtype, direction order of :data:`core.labels.DIRECTIONS`.
     """
-    half = GRID_CELLS // 2
-    # rot90 with k=-d turns direction d (at +d*90 deg) into the front half (large i).
-    quads = [torch.rot90(grids, k=-d, dims=(1, 2))[:, half:, :] for d in range(N_DIRECTIONS)]
-    return torch.stack(quads, dim=1)
+    flat = grids.reshape(grids.shape[0], GRID_CELLS * GRID_CELLS)
+    index = torch.as_tensor(QUADRANT_CELLS, device=grids.device)
+    return flat[:, index]
 
 
 def init_linear(layer: nn.Linear, generator: torch.Generator | None) -> None:

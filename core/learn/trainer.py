@@ -65,6 +65,8 @@ class TrainConfig:
             raise ValueError(f"unknown model {self.model!r}; choose one of {sorted(MODELS)}")
         if self.optimizer not in OPTIMIZERS:
             raise ValueError(f"unknown optimizer {self.optimizer!r}; choose one of {OPTIMIZERS}")
+        if self.optimizer == "rprop" and self.weight_decay:
+            raise ValueError("torch's Rprop has no weight decay; use quickprop or adam")
         if not 0.0 <= self.val_fraction < 1.0:
             raise ValueError(f"val_fraction must be in [0, 1), got {self.val_fraction}")
 
@@ -154,7 +156,7 @@ def make_optimizer(config: TrainConfig, params: Sequence[nn.Parameter]) -> torch
         )
     if config.optimizer == "adam":
         return torch.optim.Adam(params, lr=config.lr, weight_decay=config.weight_decay)
-    return torch.optim.Rprop(params, lr=config.lr)  # Rprop has no decay: add it to the loss
+    return torch.optim.Rprop(params, lr=config.lr)  # no decay: TrainConfig refuses it
 
 
 class Trainer:
@@ -168,7 +170,8 @@ class Trainer:
         targets: (N, 4) int64 feature indices (features) or (N, 6) {0,1} float (trash can).
         val_inputs, val_targets: an explicit validation set; otherwise ``config.val_fraction``
             of the inputs is held out (drawn with the run's generator).
-        model: a model to train; by default :func:`build_model` of the config.
+        model: a model to train; by default :func:`build_model` of the config (pass one of
+            the config's model class, or :func:`model_from_checkpoint` cannot rebuild it).
         on_epoch_end: called with each epoch's :class:`EpochMetrics`, in order.
         cancel: a ``threading.Event`` or a callable; when set / true before an epoch, ``run``
             stops and returns ``TrainStatus.CANCELLED``.
@@ -177,20 +180,23 @@ class Trainer:
     def __init__(
         self,
         config: TrainConfig,
-        inputs: Tensor,
-        targets: Tensor,
+        inputs: Tensor | np.ndarray,
+        targets: Tensor | np.ndarray,
         *,
-        val_inputs: Tensor | None = None,
-        val_targets: Tensor | None = None,
+        val_inputs: Tensor | np.ndarray | None = None,
+        val_targets: Tensor | np.ndarray | None = None,
         model: nn.Module | None = None,
         on_epoch_end: Sequence[EpochCallback] = (),
         cancel: CancelCheck | None = None,
     ) -> None:
+        inputs, targets = torch.as_tensor(inputs), torch.as_tensor(targets)
+        if val_inputs is not None and val_targets is not None:
+            val_inputs, val_targets = torch.as_tensor(val_inputs), torch.as_tensor(val_targets)
         self.config = config
         self.task: Task = TASKS[config.task]
         self.generator = torch.Generator().manual_seed(config.seed)
-        self.model = model if model is not None else build_model(
-            config.model, config.hidden, self.generator
+        self.model = (
+            model if model is not None else build_model(config.model, config.hidden, self.generator)
         )
         self.dataset_digest = dataset_digest(
             inputs, targets, val_inputs=val_inputs, val_targets=val_targets

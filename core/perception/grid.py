@@ -125,9 +125,12 @@ class OccupancyGrid:
         config: the sonar ring geometry the inverse sensor model assumes.
     """
 
-    def __init__(self, config: SonarConfig | None = None,
-                 interpolation: int = cv2.INTER_LINEAR) -> None:
-        """Args:
+    def __init__(
+        self, config: SonarConfig | None = None, interpolation: int = cv2.INTER_LINEAR
+    ) -> None:
+        """Build an empty grid and the cone tables for a sonar ring.
+
+        Args:
             config: sonar geometry (defaults to the simulator's ring).
             interpolation: cv2 interpolation flag for :meth:`move`. Linear keeps
                 sub-cell motion but blurs a little each step; ``cv2.INTER_NEAREST``
@@ -137,6 +140,7 @@ class OccupancyGrid:
         self.interpolation = int(interpolation)
         self.logodds = np.zeros((GRID_SIZE, GRID_SIZE), dtype=np.float32)
         self._cell, self._cell_range, self._sonar = sonar_cone_cells(self.config)
+        self._zone_logodds = np.array([L_FREE, L_OCC, 0.0])
         self._pix_from_metric = _pixel_from_metric()
         self._metric_from_pix = np.linalg.inv(self._pix_from_metric)
 
@@ -158,15 +162,17 @@ class OccupancyGrid:
         valid = ~np.isnan(z_all)
         echo = valid & (z_all < cfg.max_range)
         z_all = np.maximum(np.where(echo, z_all, 0.0), cfg.min_range)
-        free_limit = np.where(echo, z_all - ECHO_HALF_THICKNESS,
-                              np.where(valid, NO_ECHO_FREE_RANGE, -1.0)).astype(np.float32)
-        occ_lo = np.where(echo, z_all - ECHO_HALF_THICKNESS, np.inf).astype(np.float32)
-        occ_hi = np.where(echo, z_all + ECHO_HALF_THICKNESS, -np.inf).astype(np.float32)
-        r = self._cell_range
-        s = self._sonar
-        weights = np.where(r < free_limit[s], L_FREE, 0.0)
-        occupied = (r >= occ_lo[s]) & (r <= occ_hi[s])
-        weights[occupied] = L_OCC
+        # Per sonar, the cone splits at two ranges: free up to `free_end`, occupied
+        # up to `occ_end`, untouched beyond. No echo: both at NO_ECHO_FREE_RANGE
+        # (never occupied); no reading: both below every cell (untouched).
+        free_end = np.where(
+            echo, z_all - ECHO_HALF_THICKNESS, np.where(valid, NO_ECHO_FREE_RANGE, -1.0)
+        ).astype(np.float32)
+        occ_end = np.where(echo, z_all + ECHO_HALF_THICKNESS, free_end).astype(np.float32)
+        r, s = self._cell_range, self._sonar
+        # 0 free, 1 occupied, 2 untouched; one table lookup gives each entry's weight.
+        zone = (r > free_end[s]).view(np.int8) + (r > occ_end[s]).view(np.int8)
+        weights = self._zone_logodds[zone]
         delta = np.bincount(self._cell, weights, minlength=GRID_SIZE * GRID_SIZE)
         self.logodds += delta.reshape(GRID_SIZE, GRID_SIZE).astype(np.float32)
         np.clip(self.logodds, -LOGODDS_LIMIT, LOGODDS_LIMIT, out=self.logodds)
@@ -186,9 +192,12 @@ class OccupancyGrid:
         # For each destination pixel: pixel -> metric (new frame) -> old frame -> pixel.
         src_from_dst = self._pix_from_metric @ old_from_new @ self._metric_from_pix
         self.logodds = cv2.warpAffine(
-            self.logodds, src_from_dst[:2], (GRID_SIZE, GRID_SIZE),
+            self.logodds,
+            src_from_dst[:2],
+            (GRID_SIZE, GRID_SIZE),
             flags=self.interpolation | cv2.WARP_INVERSE_MAP,
-            borderMode=cv2.BORDER_CONSTANT, borderValue=0.0,
+            borderMode=cv2.BORDER_CONSTANT,
+            borderValue=0.0,
         )
 
     def probability(self) -> np.ndarray:

@@ -27,6 +27,12 @@ _ROT90_K: tuple[int, ...] = (0, -1, 2, 1)
 """np.rot90 turns that bring each direction of :data:`core.labels.DIRECTIONS` to the front."""
 
 
+QUADRANT_CELLS = np.stack(
+    [np.rot90(np.arange(4 * HALF * HALF).reshape(2 * HALF, 2 * HALF), k=k)[:HALF] for k in _ROT90_K]
+)
+"""(4, 16, 32) int64: flat grid index of each quadrant cell, so the cut is one gather."""
+
+
 def quadrants(logodds: np.ndarray) -> np.ndarray:
     """The four half-grids in DIRECTIONS order, each turned to face forward.
 
@@ -40,6 +46,5 @@ def quadrants(logodds: np.ndarray) -> np.ndarray:
     grid = np.asarray(logodds)
     if grid.ndim not in (2, 3) or grid.shape[-2] != grid.shape[-1] or grid.shape[-1] != 2 * HALF:
         raise ValueError(f"expected (32, 32) or (B, 32, 32) grids, got shape {grid.shape}")
-    parts = [np.rot90(grid, k=k, axes=(-2, -1))[..., :HALF, :] for k in _ROT90_K]
-    return np.ascontiguousarray(np.stack(parts, axis=-3))
-
+    flat = grid.reshape(*grid.shape[:-2], 4 * HALF * HALF)
+    return np.take(flat, QUADRANT_CELLS, axis=-1)

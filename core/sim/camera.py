@@ -32,6 +32,7 @@ from __future__ import annotations
 import weakref
 from dataclasses import dataclass
 from functools import lru_cache
+from typing import NamedTuple
 
 import numpy as np
 
@@ -99,14 +100,22 @@ DOOR_HEIGHT_M = 2.05
 DOOR_FRAME_M = 0.06
 SEAM_WIDTH_M = 0.035
 CAN_RIM_M = 0.05
-NOISE_STD = 2.5
-"""Per-pixel noise, grey levels (only when an ``rng`` is passed)."""
+NOISE_STD = float(np.sqrt(5.0))
+"""Per-pixel noise, grey levels (only when an ``rng`` is passed; see :func:`_add_noise`)."""
 
 LUMA = np.array((0.299, 0.587, 0.114))
 """ITU-R BT.601 luma weights, for the grey panorama."""
 
 _SLOTS = 6
-_WALL, _SKIRT, _BAND, _POSTER, _CAN, _RIM = range(_SLOTS)
+_WALL, _POSTER, _BAND, _SKIRT, _RIM, _CAN = range(_SLOTS)
+_FLOOR, _CEILING = _SLOTS, _SLOTS + 1
+_REGION_SLOT = np.array(
+    [_CEILING, _WALL, _POSTER, _WALL, _BAND, _WALL, _SKIRT, _FLOOR, _RIM, _CAN, _FLOOR]
+)
+"""What each region of a column shows, top to bottom (see :func:`_render`)."""
+_REGIONS = len(_REGION_SLOT)
+_GAP_REGION = 7
+"""The floor seen between a wall's foot and a nearer can's top."""
 
 
 def render_camera(
@@ -129,7 +138,7 @@ def render_camera(
         width, height: image size in pixels (square pixels).
         fov_deg: horizontal field of view, degrees.
         camera_height: metres above the floor.
-        rng: if given, adds Gaussian pixel noise of :data:`NOISE_STD` grey levels.
+        rng: if given, adds near-Gaussian pixel noise of :data:`NOISE_STD` grey levels.
 
     Returns:
         (height, width, 3) uint8 RGB; column 0 is the left edge (the most CCW ray).
@@ -138,10 +147,12 @@ def render_camera(
     rel, cos_rel, focal = _pinhole_columns(width, float(fov_deg))
     angles = theta + rel
     directions = np.stack([np.cos(angles), np.sin(angles)], axis=1)
-    table, index = _render(
+    frame = _render(
         world, np.array([x, y]), directions, cos_rel, focal, height, camera_height, lighting
     )
-    image = table.astype(np.uint8)[index]
+    region = np.rint(frame.region_rgb).astype(np.uint8)
+    backdrop = np.rint(frame.backdrop_rgb).astype(np.uint8)
+    image = np.where(frame.backdrop[..., None], backdrop[:, None], region[frame.flat])
     return _add_noise(image, rng)
 
 
@@ -182,13 +193,14 @@ def render_panorama(
     angles = (np.arange(width) + fraction / steps) * column
     directions = np.stack([np.cos(angles), np.sin(angles)], axis=1)
     focal = 0.5 * height / np.tan(np.radians(vfov_deg) / 2.0)
-    table, index = _render(
+    frame = _render(
         world, np.array([x, y]), directions, np.ones(width), focal, height, camera_height,
         lighting,
     )
-    grey = np.clip(np.rint(table @ LUMA), 0, 255).astype(np.uint8)
-    image = np.roll(grey[index], -whole, axis=1)
-    return _add_noise(image, rng)
+    region = np.rint(frame.region_rgb @ LUMA).astype(np.uint8)
+    backdrop = np.rint(frame.backdrop_rgb @ LUMA).astype(np.uint8)
+    image = np.where(frame.backdrop, backdrop[:, None], region.take(frame.flat))
+    return _add_noise(np.roll(image, -whole, axis=1), rng)
 
 
 def visible_can(
@@ -237,8 +249,14 @@ def _render(
     height: int,
     camera_height: float,
     lighting: Lighting,
-) -> tuple[np.ndarray, np.ndarray]:
-    """Colour table and per-pixel indices for one image.
+) -> _Frame:
+    """Colour tables and per-pixel indices for one image.
+
+    Each column, top to bottom, is a fixed sequence of :data:`_REGIONS` (ceiling, wall,
+    poster, wall, band, wall, skirting, floor, can rim, can, floor), some empty. Their
+    boundaries are rows, per column; a pixel's region is the number of boundaries above
+    it, and a lookup table turns (column, region) into a table entry, plus the row for
+    floor and ceiling (whose colour changes with the row's distance).
 
     Args:
         origin: (2,) camera position, metres.
@@ -248,8 +266,7 @@ def _render(
         height: rows.
 
     Returns:
-        table: (W * 6 + 2 * H, 3) float64 RGB in [0, 255], lit.
-        index: (H, W) int64 indices into ``table``.
+        The image's tables and indices (see :class:`_Frame`).
     """
     n_cols = directions.shape[0]
     segments = world.segments
@@ -258,73 +275,93 @@ def _render(
     hit = hits.segment >= 0
     seg = np.where(hit, hits.segment, 0)
     ray_length = np.where(hit, hits.distance, 1e6)
-    depth = ray_length * depth_factor
-    along = segments.offset[seg] + hits.u * segments.length[seg]
-
-    columns, z_lims = _column_colours(book, seg, along, hits.u * segments.length[seg])
+    along_leaf = hits.u * segments.length[seg]
+    columns, z_edges = _column_colours(book, seg, segments.offset[seg] + along_leaf, along_leaf)
     facing = np.abs(np.einsum("ij,ij->i", directions, segments.normal[seg]))
     hit_xy = origin[None] + directions * ray_length[:, None]
     wall_light = (0.72 + 0.28 * facing) * _distance_shade(ray_length)
     wall_light *= lighting.brightness(hit_xy)
-    columns[:, :_CAN] *= wall_light[:, None, None]
+    columns[:, :_RIM] *= wall_light[:, None, None]
 
-    rows = np.arange(height)
-    v = (rows + 0.5 - 0.5 * height)[:, None]  # (H, 1) pixels below the centre
-    z_wall = camera_height - v * (depth / focal)[None]  # (H, W) metres
-    slot = np.where(
-        z_wall < SKIRTING_HEIGHT_M,
-        _SKIRT,
-        np.where(
-            (z_wall > z_lims[0]) & (z_wall < z_lims[1]),
-            _POSTER,
-            np.where((z_wall > z_lims[2]) & (z_wall < z_lims[3]), _BAND, _WALL),
-        ),
-    )
-    col_base = (np.arange(n_cols) * _SLOTS)[None]
-    floor_base = n_cols * _SLOTS
-    index = np.where(
-        z_wall < 0.0,
-        floor_base + rows[:, None],
-        np.where(z_wall > world.wall_height, floor_base + height + rows[:, None], col_base + slot),
-    )
-
+    # Rows below the image centre of each edge: v = (camera height - z) * focal / depth.
+    z_edges = np.concatenate([[np.full(n_cols, world.wall_height)], z_edges, [np.zeros(n_cols)]])
+    z_edges = np.minimum.accumulate(np.minimum(z_edges, world.wall_height), axis=0)
+    wall_scale = focal / (ray_length * depth_factor)
+    edges = (camera_height - z_edges) * wall_scale[None]  # (7, W) rising down the image
+    can_edges = np.full((3, n_cols), 1e9)
     can = world.trash_can()
     if can is not None:
         can_length, can_light = _can_columns(origin, directions, can.xy, can.radius)
         front = can_length < ray_length
         if np.any(front):
             can_light *= _distance_shade(can_length) * lighting.brightness(np.asarray(can.xy))
-            columns[:, _CAN] = CAN_RGB * can_light[:, None]
             columns[:, _RIM] = CAN_RIM_RGB * can_light[:, None]
-            z_can = camera_height - v * (np.where(front, can_length, 1.0) * depth_factor / focal)
-            on_can = front[None] & (z_can >= 0.0) & (z_can <= can.height)
-            can_slot = np.where(z_can > can.height - CAN_RIM_M, _RIM, _CAN)
-            index = np.where(on_can, col_base + can_slot, index)
+            columns[:, _CAN] = CAN_RGB * can_light[:, None]
+            can_scale = focal / (np.where(front, can_length, 1.0) * depth_factor)
+            z_can = np.array([can.height, can.height - CAN_RIM_M, 0.0])[:, None]
+            can_edges = np.where(front[None], (camera_height - z_can) * can_scale[None], 1e9)
+            edges = np.minimum(edges, can_edges[:1])
+    edges = np.concatenate([edges, can_edges])  # (10, W)
+
+    # Row r (centre offset v = r + 0.5 - H/2) lies below edge e iff r >= floor(e + H/2 - 0.5) + 1.
+    first_row = np.floor(edges + (0.5 * height - 0.5)) + 1.0
+    first_row = np.clip(first_row, 0, height).astype(np.int16)
+    grid = _pixel_grid(height, n_cols)
+    region = np.zeros((height, n_cols), dtype=np.uint8)
+    below = np.empty((height, n_cols), dtype=bool)
+    for boundary in first_row:
+        np.greater_equal(grid.rows16, boundary[None], out=below)
+        region += below.view(np.uint8)
+    backdrop = (region == 0) | (region == _REGIONS - 1) | (region == _GAP_REGION)
+    flat = grid.region_base + region
 
     room_light = float(lighting.brightness(origin))
     floor_rows, ceiling_rows = _floor_and_ceiling(
-        v[:, 0], focal, camera_height, world.wall_height
+        grid.v, focal, camera_height, world.wall_height
     )
-    table = np.concatenate(
-        [columns.reshape(-1, 3), floor_rows * room_light, ceiling_rows * room_light]
+    backdrop_rgb = np.where((grid.v > 0)[:, None], floor_rows, ceiling_rows) * room_light
+    region_rgb = columns[:, np.minimum(_REGION_SLOT, _SLOTS - 1)].reshape(-1, 3)
+    cast = lighting.channel_gains()[None]
+    return _Frame(
+        region_rgb=np.clip(region_rgb * cast, 0.0, 255.0),
+        backdrop_rgb=np.clip(backdrop_rgb * cast, 0.0, 255.0),
+        flat=flat,
+        backdrop=backdrop,
     )
-    table *= lighting.channel_gains()[None]
-    return np.clip(table, 0.0, 255.0), index
+
+
+class _Frame(NamedTuple):
+    """One rendered image, before the final per-pixel gather.
+
+    Attributes:
+        region_rgb: (W * 11, 3) float64 lit RGB per (column, region).
+        backdrop_rgb: (H, 3) float64 lit RGB per row of floor (below the centre) or
+            ceiling (above it).
+        flat: (H, W) int64 index of each pixel's (column, region) in ``region_rgb``.
+        backdrop: (H, W) bool, True where the pixel shows floor or ceiling.
+    """
+
+    region_rgb: np.ndarray
+    backdrop_rgb: np.ndarray
+    flat: np.ndarray
+    backdrop: np.ndarray
 
 
 def _column_colours(
     book: _SurfaceBook, seg: np.ndarray, along: np.ndarray, along_leaf: np.ndarray
 ) -> tuple[np.ndarray, np.ndarray]:
-    """Per-column material colours and the height ranges of the poster and band slots.
+    """Per-column material colours and the heights of the wall's pattern edges.
 
     Args:
-        seg: (W,) segment index per column (0 where nothing was hit; masked later by depth).
+        seg: (W,) segment index per column (0 where nothing was hit; such columns get no
+            rows, their wall being a million metres away).
         along: (W,) metres along the parent wall.
         along_leaf: (W,) metres along the segment itself (for door frames).
 
     Returns:
         colours: (W, 6, 3) float64 unlit RGB per slot (can slots left zero).
-        z_lims: (4, W) metres: poster low, poster high, band low, band high.
+        z_edges: (5, W) metres, top down: poster top, poster bottom, band top, band
+            bottom, skirting top; an absent poster or band has zero height.
     """
     n_cols = seg.shape[0]
     texture = book.texture[seg]
@@ -338,8 +375,9 @@ def _column_colours(
     poster_hash = _hash(texture, k)
     has_poster = (local < book.poster_width[seg]) & (poster_hash % 3 != 0)
     poster_rgb = POSTER_PALETTE[(poster_hash >> np.uint64(8)) % np.uint64(len(POSTER_PALETTE))]
-    poster_lo = np.where(has_poster, book.poster_lo[seg], -1.0)
-    poster_hi = np.where(has_poster, book.poster_hi[seg], -1.0)
+    band_hi, band_lo = book.band_hi[seg], book.band_lo[seg]
+    poster_hi = np.where(has_poster, book.poster_hi[seg], band_hi)
+    poster_lo = np.where(has_poster, book.poster_lo[seg], band_hi)
 
     door = book.is_door[seg]
     if np.any(door):
@@ -347,17 +385,18 @@ def _column_colours(
         edge = (along_leaf < DOOR_FRAME_M) | (along_leaf > length - DOOR_FRAME_M)
         base[door] = np.where(edge[door, None], DOOR_FRAME_RGB, DOOR_RGB)
         poster_rgb[door] = LINTEL_RGB
-        poster_lo = np.where(door, DOOR_HEIGHT_M, poster_lo)
         poster_hi = np.where(door, np.inf, poster_hi)
+        poster_lo = np.where(door, DOOR_HEIGHT_M, poster_lo)
+        band_hi = np.where(door, SKIRTING_HEIGHT_M, band_hi)
+        band_lo = np.where(door, SKIRTING_HEIGHT_M, band_lo)
 
     colours = np.zeros((n_cols, _SLOTS, 3))
     colours[:, _WALL] = base
     colours[:, _SKIRT] = np.where(door[:, None], DOOR_FRAME_RGB, base * 0.55)
     colours[:, _BAND] = book.band_rgb[seg]
     colours[:, _POSTER] = poster_rgb
-    band_lo = np.where(door, -1.0, book.band_lo[seg])
-    band_hi = np.where(door, -1.0, book.band_hi[seg])
-    return colours, np.stack([poster_lo, poster_hi, band_lo, band_hi])
+    skirt = np.full(n_cols, SKIRTING_HEIGHT_M)
+    return colours, np.stack([poster_hi, poster_lo, band_hi, band_lo, skirt])
 
 
 def _can_columns(
@@ -399,10 +438,17 @@ def _distance_shade(length: np.ndarray) -> np.ndarray:
 
 
 def _add_noise(image: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
+    """Add near-Gaussian pixel noise: the sum of four uniform 2-bit draws, centred.
+
+    That is -6..6 grey levels with standard deviation :data:`NOISE_STD` (sqrt(5) ~ 2.24);
+    random bytes are about ten times cheaper than ``rng.normal`` for a whole image.
+    """
     if rng is None:
         return image
-    noisy = image + rng.normal(0.0, NOISE_STD, size=image.shape)
-    return np.clip(np.rint(noisy), 0, 255).astype(np.uint8)
+    bits = np.frombuffer(rng.bytes(image.size), dtype=np.uint8).reshape(image.shape)
+    total = (bits & 3) + ((bits >> 2) & 3) + ((bits >> 4) & 3) + (bits >> 6)
+    noisy = image.astype(np.int16) + total.astype(np.int16) - 6
+    return np.clip(noisy, 0, 255).astype(np.uint8)
 
 
 def _pose(pose) -> tuple[float, float, float]:
@@ -421,6 +467,32 @@ def _pinhole_columns(width: int, fov_deg: float) -> tuple[np.ndarray, np.ndarray
     return rel, np.cos(rel), float(focal)
 
 
+@dataclass(frozen=True)
+class _PixelGrid:
+    """Pose-independent index arrays for an image of ``H`` rows and ``W`` columns."""
+
+    v: np.ndarray  # (H,) float64 pixel-centre offsets below the image centre
+    rows: np.ndarray  # (H, 1) int64 row numbers
+    rows16: np.ndarray  # (H, W) int16 row numbers
+    region_base: np.ndarray  # (1, W) int64 column * regions
+    column_entry: np.ndarray  # (W, 1) int64 column * slots
+
+
+@lru_cache(maxsize=16)
+def _pixel_grid(height: int, width: int) -> _PixelGrid:
+    rows = np.arange(height, dtype=np.int64)[:, None]
+    grid = _PixelGrid(
+        v=np.arange(height) + 0.5 - 0.5 * height,
+        rows=rows,
+        rows16=np.ascontiguousarray(np.broadcast_to(rows.astype(np.int16), (height, width))),
+        region_base=(np.arange(width, dtype=np.int64) * _REGIONS)[None],
+        column_entry=(np.arange(width, dtype=np.int64) * _SLOTS)[:, None],
+    )
+    for array in (grid.v, grid.rows, grid.rows16, grid.region_base, grid.column_entry):
+        array.flags.writeable = False
+    return grid
+
+
 # ---------------------------------------------------------------- per-world surfaces
 
 
@@ -436,7 +508,7 @@ class _SurfaceBook:
     length: np.ndarray  # (S,)
     base: np.ndarray  # (S, 3)
     seam_period: np.ndarray  # (S,) panel width; huge for plain walls
-    band_lo: np.ndarray  # (S,) chair rail / dado, -1 for none
+    band_lo: np.ndarray  # (S,) chair rail / dado, metres; zero height for none
     band_hi: np.ndarray
     band_rgb: np.ndarray  # (S, 3)
     poster_spacing: np.ndarray
@@ -467,8 +539,10 @@ def _make_surface_book(world: World) -> _SurfaceBook:
     base = base * (0.95 + 0.1 * unit(2))[:, None]
     seam_period = np.where(unit(3) < 0.3, 1e9, 0.9 + 1.3 * unit(4))
     style = _hash(texture, 5) % np.uint64(3)  # 0 plain, 1 chair rail, 2 dado
-    band_lo = np.where(style == 1, 0.88, np.where(style == 2, SKIRTING_HEIGHT_M, -1.0))
-    band_hi = np.where(style == 1, 0.95, np.where(style == 2, 0.95 + 0.15 * unit(6), -1.0))
+    band_lo = np.where(style == 1, 0.88, SKIRTING_HEIGHT_M)
+    band_hi = np.where(
+        style == 1, 0.95, np.where(style == 2, 0.95 + 0.15 * unit(6), SKIRTING_HEIGHT_M)
+    )
     dado_rgb = WALL_PALETTE[_hash(texture, 7) % np.uint64(len(WALL_PALETTE))] * 0.85
     band_rgb = np.where((style == 1)[:, None], base * 0.7, dado_rgb)
     poster_spacing = 2.5 + 3.5 * unit(8)

@@ -165,13 +165,21 @@ class IRRing:
     config: IRConfig = field(default_factory=IRConfig)
     mount_radius: float = 0.25
 
+    def __post_init__(self) -> None:
+        angle = np.arange(self.config.count) * (2.0 * np.pi / self.config.count)
+        self._unit = np.stack([np.cos(angle), np.sin(angle)], axis=1)
+        self._lo = np.minimum(self.segments.a, self.segments.b)
+        self._hi = np.maximum(self.segments.a, self.segments.b)
+
     def read(self, pose: np.ndarray, rng: np.random.Generator | None) -> np.ndarray:
         """(16,) float32 metres; ``max_range`` where nothing is close."""
         cfg = self.config
-        angle = float(pose[2]) + np.arange(cfg.count) * (2.0 * np.pi / cfg.count)
-        unit = np.stack([np.cos(angle), np.sin(angle)], axis=1)
-        origins = np.asarray(pose[:2], dtype=np.float64)[None] + self.mount_radius * unit
-        hits = cast_rays(origins, unit, self.segments.a, self.segments.b, cfg.max_range)
+        c, s = np.cos(pose[2]), np.sin(pose[2])
+        unit = self._unit @ np.array([[c, s], [-s, c]])
+        origins = pose[:2] + self.mount_radius * unit
+        reach = cfg.max_range + self.mount_radius
+        near = np.all((self._lo <= pose[:2] + reach) & (self._hi >= pose[:2] - reach), axis=1)
+        hits = cast_rays(origins, unit, self.segments.a[near], self.segments.b[near], cfg.max_range)
         reading = hits.distance
         if rng is not None:
             reading = reading + rng.normal(0.0, cfg.noise_sd, cfg.count)

@@ -1,0 +1,1 @@
+"""The papers' experiments as commands that write reports."""

@@ -1,0 +1,197 @@
+"""The FastAPI application: ``create_app(settings)`` and its lifespan.
+
+The lifespan starts, in order, the database (engine, connection check,
+migrations, the map row), the live session's simulation thread and the viser
+scene, and stops them in reverse. Nothing connects at import time.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import AsyncIterator, Callable
+from contextlib import asynccontextmanager
+from functools import partial
+from pathlib import Path
+from typing import Any
+
+from fastapi import FastAPI, HTTPException, Request
+from fastapi.exceptions import RequestValidationError
+from fastapi.responses import FileResponse, JSONResponse
+from fastapi.staticfiles import StaticFiles
+from sqlalchemy.orm import Session, sessionmaker
+
+from core.labels import DIRECTIONS, FEATURES
+from core.world import load_world
+from server.live import LiveSession, LiveState
+from server.routes import grids, health, robot
+from server.settings import Settings
+from storage.db import (
+    DatabaseUnavailable,
+    check_connection,
+    make_engine,
+    session_factory,
+    transaction,
+)
+from storage.errors import InvalidLabel, MapConflict, NotFound
+from storage.migrate import upgrade
+from storage.repositories import add_grid_example, get_or_create_map
+
+log = logging.getLogger(__name__)
+
+WEB_DIR = Path(__file__).resolve().parent.parent / "web"
+"""The static pages: ``/`` is ``web/index.html``, the rest is under ``/static/``."""
+
+
+def save_grid(
+    sessions: sessionmaker[Session],
+    map_id: int,
+    state: LiveState,
+    labels: dict[str, str],
+    labeller: str,
+) -> int:
+    """Store the live grid of ``state`` in its own transaction; return the new row's id.
+
+    ``labels`` maps every direction to a feature (or is empty: store unlabelled).
+    The oracle's features, both poses and the seed are stored with it.
+    """
+    oracle_labels = {d: FEATURES[int(k)] for d, k in zip(DIRECTIONS, state.oracle, strict=True)}
+    with transaction(sessions) as session:
+        row = add_grid_example(
+            session=session,
+            map_id=map_id,
+            seed=state.seed,
+            occupancy_logodds=state.grid,
+            true_pose=state.true_pose,
+            odom_pose=state.odometric_pose,
+            source="live",
+            oracle_labels=oracle_labels,
+            labels=dict(labels) if labels else None,
+            labeller=labeller if labels else None,
+        )
+        return row.id
+
+
+def _load_scene() -> tuple[type, Callable[..., Any]]:
+    """The viser adapter and its proxy router factory, with a clear error if absent."""
+    try:
+        from server.scene import SceneAdapter
+        from server.scene.proxy import make_viser_router
+    except ImportError as error:
+        raise ImportError(
+            "the viser scene (server.scene.SceneAdapter, server.scene.proxy.make_viser_router) "
+            f"is not available: {error}; create the app with Settings(viser=False) to run "
+            "the API alone"
+        ) from error
+    return SceneAdapter, make_viser_router
+
+
+@asynccontextmanager
+async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+    """Start the database, the live session and the scene; stop them in reverse."""
+    settings: Settings = app.state.settings
+    world = load_world(settings.map_path)
+    engine = make_engine(settings.database_url)
+    live: LiveSession | None = None
+    scene = None
+    try:
+        check_connection(engine)
+        upgrade(engine)
+        sessions = session_factory(engine)
+        with transaction(sessions) as session:
+            map_id = get_or_create_map(
+                session=session, name=world.name, map_json=world.source_json
+            ).id
+        app.state.engine, app.state.sessions, app.state.map_id = engine, sessions, map_id
+        app.state.save_grid = partial(save_grid, sessions, map_id)
+        live = LiveSession(world, seed=settings.seed, rate_hz=settings.rate_hz)
+        app.state.live = live
+        if settings.start_sim:
+            live.start()
+        if settings.viser:
+            scene_class, _ = _load_scene()
+            scene = scene_class(live, host="127.0.0.1", port=settings.viser_port,
+                                save_grid=app.state.save_grid)  # fmt: skip
+            scene.start()
+        app.state.scene = scene
+        log.info("pavlov is up: map %r (id %d), database %s", world.name, map_id, engine.url)
+        yield
+    finally:
+        if scene is not None:
+            scene.stop()
+        if live is not None:
+            live.stop()
+        engine.dispose()
+
+
+def create_app(settings: Settings | None = None) -> FastAPI:
+    """The Pavlov web app; the lifespan does the connecting, so this is cheap."""
+    settings = settings or Settings()
+    app = FastAPI(
+        title="Pavlov",
+        summary="A teaching lab for a simulated mobile robot.",
+        version=_version(),
+        lifespan=lifespan,
+    )
+    app.state.settings = settings
+    app.state.scene = None
+    _add_error_handlers(app)
+    app.include_router(health.router)
+    app.include_router(robot.router)
+    app.include_router(grids.router)
+    if settings.viser:
+        _, make_viser_router = _load_scene()
+        app.include_router(make_viser_router(lambda: app.state.scene.port))
+    app.add_api_route("/", _index, include_in_schema=False)
+    app.mount("/static", StaticFiles(directory=WEB_DIR, check_dir=False), name="static")
+    return app
+
+
+def _index() -> FileResponse:
+    """The one page: the viser scene beside a status bar."""
+    index = WEB_DIR / "index.html"
+    if not index.is_file():
+        raise HTTPException(status_code=404, detail=f"{index} is missing")
+    return FileResponse(index)
+
+
+def _version() -> str:
+    from importlib.metadata import PackageNotFoundError, version
+
+    try:
+        return version("pavlov")
+    except PackageNotFoundError:  # pragma: no cover - running from a bare checkout
+        return "0.0.0"
+
+
+def _validation_message(error: RequestValidationError) -> str:
+    """``field: what is wrong`` for every problem, e.g. ``body.drive.v: Input should be ...``."""
+    parts = []
+    for item in error.errors():
+        where = ".".join(str(part) for part in item.get("loc", ()))
+        parts.append(f"{where}: {item.get('msg', 'invalid')}" if where else item.get("msg", ""))
+    return "; ".join(parts) or "invalid request"
+
+
+def _add_error_handlers(app: FastAPI) -> None:
+    """Every error is ``{"detail": "<what was wrong>"}``."""
+
+    def reply(status: int) -> Callable[[Request, Exception], JSONResponse]:
+        def handler(_request: Request, error: Exception) -> JSONResponse:
+            return JSONResponse({"detail": str(error)}, status_code=status)
+
+        return handler
+
+    def invalid_request(_request: Request, error: Exception) -> JSONResponse:
+        assert isinstance(error, RequestValidationError)
+        return JSONResponse({"detail": _validation_message(error)}, status_code=422)
+
+    def not_found(_request: Request, error: Exception) -> JSONResponse:
+        assert isinstance(error, NotFound)
+        what = error.table.removesuffix("s").replace("_", " ")
+        return JSONResponse({"detail": f"no {what} with id {error.row_id}"}, status_code=404)
+
+    app.add_exception_handler(RequestValidationError, invalid_request)
+    app.add_exception_handler(NotFound, not_found)
+    app.add_exception_handler(InvalidLabel, reply(422))
+    app.add_exception_handler(MapConflict, reply(409))
+    app.add_exception_handler(DatabaseUnavailable, reply(503))

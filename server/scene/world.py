@@ -1,0 +1,174 @@
+"""The static part of the teacher scene: floor, walls, doors, room names, trash cans.
+
+Drawn once when the adapter starts (viser replays it to every browser that joins).
+Walls are drawn lower than they are (``WALL_DISPLAY_HEIGHT``) so that the teacher
+looking down at the floor plan can see the robot behind them; the simulator's
+sonar uses the real height. Node paths::
+
+    /world/floor            a thin box under the whole map
+    /world/floor/grid       1 m grid lines
+    /world/walls            one batched node: every wall piece and closed door leaf
+    /world/doors            one batched node: a floor strip per door (green open, red closed)
+    /world/rooms/<name>     a label per room
+    /world/trash_cans/<id>  a cylinder per trash can
+"""
+
+from __future__ import annotations
+
+import re
+
+import numpy as np
+import viser
+
+from core.world.model import KIND_DOOR, World
+from server.scene import frames
+
+WALL_DISPLAY_HEIGHT = 0.7
+"""Metres: how tall walls are drawn (the map's walls are 2.5 m; those would hide the robot)."""
+WALL_THICKNESS = 0.08
+"""Metres: walls are segments; they are drawn this thick, centred on the segment."""
+DOOR_STRIP_DEPTH = 0.35
+"""Metres across the wall that a door's floor strip covers."""
+
+
+def unit_box() -> tuple[np.ndarray, np.ndarray]:
+    """A 1 x 1 x 1 box centred at the origin: vertices (8, 3) float32, faces (12, 3) uint32."""
+    v = np.array(
+        [[x, y, z] for x in (-0.5, 0.5) for y in (-0.5, 0.5) for z in (-0.5, 0.5)],
+        dtype=np.float32,
+    )
+    # Vertex index = 4*ix + 2*iy + iz; faces wound counter-clockwise seen from outside.
+    faces = np.array(
+        [
+            [0, 1, 3], [0, 3, 2],  # -x
+            [4, 6, 7], [4, 7, 5],  # +x
+            [0, 4, 5], [0, 5, 1],  # -y
+            [2, 3, 7], [2, 7, 6],  # +y
+            [0, 2, 6], [0, 6, 4],  # -z
+            [1, 5, 7], [1, 7, 3],  # +z
+        ],
+        dtype=np.uint32,
+    )  # fmt: skip
+    return v, faces
+
+
+def node_name(text: str) -> str:
+    """A scene-path-safe version of a name (``"South corridor"`` -> ``"south_corridor"``)."""
+    return re.sub(r"[^a-z0-9_]+", "_", text.lower()).strip("_") or "unnamed"
+
+
+def add_world(server: viser.ViserServer, world: World) -> dict[str, object]:
+    """Draw the static map; returns the handles by path."""
+    scene = server.scene
+    handles: dict[str, object] = {}
+    xmin, ymin, xmax, ymax = world.bounds
+    margin = 1.0
+    width, height = xmax - xmin + 2 * margin, ymax - ymin + 2 * margin
+    centre = ((xmin + xmax) / 2, (ymin + ymax) / 2)
+
+    handles["/world"] = scene.add_frame("/world", show_axes=False)
+    handles["/world/floor"] = scene.add_box(
+        "/world/floor",
+        color=frames.FLOOR,
+        dimensions=(width, height, 0.02),
+        position=(centre[0], centre[1], -0.011),
+        cast_shadow=False,
+    )
+    handles["/world/floor/grid"] = scene.add_grid(
+        "/world/floor/grid",
+        width=width,
+        height=height,
+        plane="xy",
+        cell_size=1.0,
+        section_size=5.0,
+        cell_color=(214, 212, 206),
+        section_color=(180, 178, 172),
+        position=(0.0, 0.0, 0.0115),
+    )
+
+    handles["/world/walls"] = _add_walls(server, world)
+    doors = _add_doors(server, world)
+    if doors is not None:
+        handles["/world/doors"] = doors
+
+    for room in world.rooms:
+        polygon = np.asarray(room.polygon, dtype=np.float64)
+        cx, cy = polygon.mean(axis=0)
+        path = f"/world/rooms/{node_name(room.name)}"
+        handles[path] = scene.add_label(
+            path,
+            room.name,
+            position=(float(cx), float(cy), 0.05),
+            anchor="center-center",
+            font_screen_scale=0.9 if room.kind == "corridor" else 1.2,
+        )
+
+    for can in world.trash_cans:
+        path = f"/world/trash_cans/{node_name(can.id)}"
+        x, y = can.xy
+        handles[path] = scene.add_cylinder(
+            path,
+            radius=can.radius,
+            height=can.height,
+            color=frames.TRASH_CAN_COLOURS.get(can.colour, (241, 196, 15)),
+            position=(float(x), float(y), can.height / 2),
+        )
+    return handles
+
+
+def _add_walls(server: viser.ViserServer, world: World) -> viser.BatchedMeshHandle:
+    """Every solid segment as one box instance: smooth, rough and closed-door colours."""
+    seg = world.segments
+    centre = (seg.a + seg.b) / 2
+    edge = seg.b - seg.a
+    length = np.linalg.norm(edge, axis=1)
+    yaw = np.arctan2(edge[:, 1], edge[:, 0])
+    n = len(length)
+    positions = np.column_stack([centre, np.full(n, WALL_DISPLAY_HEIGHT / 2)]).astype(np.float32)
+    scales = np.column_stack(
+        [length + WALL_THICKNESS, np.full(n, WALL_THICKNESS), np.full(n, WALL_DISPLAY_HEIGHT)]
+    ).astype(np.float32)
+    colours = np.where(seg.smooth[:, None], frames.WALL_SMOOTH, frames.WALL_ROUGH)
+    colours = np.where((seg.kind == KIND_DOOR)[:, None], frames.DOOR_CLOSED, colours)
+    vertices, faces = unit_box()
+    return server.scene.add_batched_meshes_simple(
+        "/world/walls",
+        vertices=vertices,
+        faces=faces,
+        batched_wxyzs=frames.yaw_wxyz_batch(yaw),
+        batched_positions=positions,
+        batched_scales=scales,
+        batched_colors=colours.astype(np.uint8),
+        lod="off",
+        flat_shading=True,
+    )
+
+
+def _add_doors(server: viser.ViserServer, world: World) -> viser.BatchedMeshHandle | None:
+    """A floor strip across every door, green where open and red where closed."""
+    if not world.doors:
+        return None
+    walls = {wall.id: wall for wall in world.walls}
+    yaw, positions, scales, colours = [], [], [], []
+    for door in world.doors:
+        wall = walls.get(door.wall)
+        if wall is None:
+            continue
+        yaw.append(np.arctan2(wall.b[1] - wall.a[1], wall.b[0] - wall.a[0]))
+        positions.append((door.center[0], door.center[1], 0.004))
+        scales.append((door.width, DOOR_STRIP_DEPTH, 0.008))
+        colours.append(frames.DOOR_OPEN if door.open else frames.DOOR_CLOSED)
+    if not yaw:
+        return None
+    vertices, faces = unit_box()
+    return server.scene.add_batched_meshes_simple(
+        "/world/doors",
+        vertices=vertices,
+        faces=faces,
+        batched_wxyzs=frames.yaw_wxyz_batch(np.asarray(yaw)),
+        batched_positions=np.asarray(positions, dtype=np.float32),
+        batched_scales=np.asarray(scales, dtype=np.float32),
+        batched_colors=np.asarray(colours, dtype=np.uint8),
+        lod="off",
+        cast_shadow=False,
+    )
