@@ -38,7 +38,10 @@ import numpy as np
 
 from core.geometry import cast_rays, wrap_angle
 from core.sim.lighting import Lighting
-from core.world.model import KIND_DOOR, World
+from core.world.model import KIND_DOOR, Pose, World
+
+PoseLike = Pose | np.ndarray | tuple[float, float, float]
+"""A pose ``(x, y, theta)``: metres, metres, radians CCW from +x."""
 
 __all__ = [
     "CAMERA_SHAPE",
@@ -120,7 +123,7 @@ _GAP_REGION = 7
 
 def render_camera(
     world: World,
-    pose,
+    pose: PoseLike,
     lighting: Lighting,
     *,
     width: int = 100,
@@ -158,7 +161,7 @@ def render_camera(
 
 def render_panorama(
     world: World,
-    pose,
+    pose: PoseLike,
     lighting: Lighting,
     *,
     width: int = 720,
@@ -204,7 +207,7 @@ def render_panorama(
 
 
 def visible_can(
-    world: World, pose, fov_deg: float = 60.0, max_range: float = 8.0
+    world: World, pose: PoseLike, fov_deg: float = 60.0, max_range: float = 8.0
 ) -> tuple[float, float] | None:
     """Ground truth for the trash-can labels: where the can is, if the camera sees it.
 
@@ -252,11 +255,11 @@ def _render(
 ) -> _Frame:
     """Colour tables and per-pixel indices for one image.
 
-    Each column, top to bottom, is a fixed sequence of :data:`_REGIONS` (ceiling, wall,
-    poster, wall, band, wall, skirting, floor, can rim, can, floor), some empty. Their
-    boundaries are rows, per column; a pixel's region is the number of boundaries above
-    it, and a lookup table turns (column, region) into a table entry, plus the row for
-    floor and ceiling (whose colour changes with the row's distance).
+    Each column, top to bottom, is a fixed sequence of :data:`_REGIONS` regions (ceiling,
+    wall, poster, wall, band, wall, skirting, floor, can rim, can, floor), some of them
+    empty. Their boundaries are rows, per column; a pixel's region is the number of
+    boundaries above it. Wall and can regions take one colour per (column, region); floor
+    and ceiling one colour per row, whose distance sets its shade.
 
     Args:
         origin: (2,) camera position, metres.
@@ -269,40 +272,8 @@ def _render(
         The image's tables and indices (see :class:`_Frame`).
     """
     n_cols = directions.shape[0]
-    segments = world.segments
-    book = _surface_book(world)
-    hits = cast_rays(origin, directions, segments.a, segments.b, max_range=MAX_RANGE_M)
-    hit = hits.segment >= 0
-    seg = np.where(hit, hits.segment, 0)
-    ray_length = np.where(hit, hits.distance, 1e6)
-    along_leaf = hits.u * segments.length[seg]
-    columns, z_edges = _column_colours(book, seg, segments.offset[seg] + along_leaf, along_leaf)
-    facing = np.abs(np.einsum("ij,ij->i", directions, segments.normal[seg]))
-    hit_xy = origin[None] + directions * ray_length[:, None]
-    wall_light = (0.72 + 0.28 * facing) * _distance_shade(ray_length)
-    wall_light *= lighting.brightness(hit_xy)
-    columns[:, :_RIM] *= wall_light[:, None, None]
-
-    # Rows below the image centre of each edge: v = (camera height - z) * focal / depth.
-    z_edges = np.concatenate([[np.full(n_cols, world.wall_height)], z_edges, [np.zeros(n_cols)]])
-    z_edges = np.minimum.accumulate(np.minimum(z_edges, world.wall_height), axis=0)
-    wall_scale = focal / (ray_length * depth_factor)
-    edges = (camera_height - z_edges) * wall_scale[None]  # (7, W) rising down the image
-    can_edges = np.full((3, n_cols), 1e9)
-    can = world.trash_can()
-    if can is not None:
-        can_length, can_light = _can_columns(origin, directions, can.xy, can.radius)
-        front = can_length < ray_length
-        if np.any(front):
-            can_light *= _distance_shade(can_length) * lighting.brightness(np.asarray(can.xy))
-            columns[:, _RIM] = CAN_RIM_RGB * can_light[:, None]
-            columns[:, _CAN] = CAN_RGB * can_light[:, None]
-            can_scale = focal / (np.where(front, can_length, 1.0) * depth_factor)
-            z_can = np.array([can.height, can.height - CAN_RIM_M, 0.0])[:, None]
-            can_edges = np.where(front[None], (camera_height - z_can) * can_scale[None], 1e9)
-            edges = np.minimum(edges, can_edges[:1])
-    edges = np.concatenate([edges, can_edges])  # (10, W)
-
+    columns, edges = _columns(world, origin, directions, depth_factor, focal, camera_height,
+                              lighting)
     # Row r (centre offset v = r + 0.5 - H/2) lies below edge e iff r >= floor(e + H/2 - 0.5) + 1.
     first_row = np.floor(edges + (0.5 * height - 0.5)) + 1.0
     first_row = np.clip(first_row, 0, height).astype(np.int16)
@@ -312,22 +283,69 @@ def _render(
     for boundary in first_row:
         np.greater_equal(grid.rows16, boundary[None], out=below)
         region += below.view(np.uint8)
-    backdrop = (region == 0) | (region == _REGIONS - 1) | (region == _GAP_REGION)
-    flat = grid.region_base + region
 
     room_light = float(lighting.brightness(origin))
-    floor_rows, ceiling_rows = _floor_and_ceiling(
-        grid.v, focal, camera_height, world.wall_height
-    )
+    floor_rows, ceiling_rows = _floor_and_ceiling(grid.v, focal, camera_height, world.wall_height)
     backdrop_rgb = np.where((grid.v > 0)[:, None], floor_rows, ceiling_rows) * room_light
     region_rgb = columns[:, np.minimum(_REGION_SLOT, _SLOTS - 1)].reshape(-1, 3)
     cast = lighting.channel_gains()[None]
     return _Frame(
         region_rgb=np.clip(region_rgb * cast, 0.0, 255.0),
         backdrop_rgb=np.clip(backdrop_rgb * cast, 0.0, 255.0),
-        flat=flat,
-        backdrop=backdrop,
+        flat=grid.region_base + region,
+        backdrop=(region == 0) | (region == _REGIONS - 1) | (region == _GAP_REGION),
     )
+
+
+def _columns(
+    world: World,
+    origin: np.ndarray,
+    directions: np.ndarray,
+    depth_factor: np.ndarray,
+    focal: float,
+    camera_height: float,
+    lighting: Lighting,
+) -> tuple[np.ndarray, np.ndarray]:
+    """What each column shows: lit slot colours and the region boundaries.
+
+    Returns:
+        colours: (W, 6, 3) float64 lit RGB per slot, before the colour cast.
+        edges: (10, W) float64 boundaries between the regions of :func:`_render`, as
+            pixel offsets below the image centre, non-decreasing down each column.
+    """
+    n_cols = directions.shape[0]
+    segments = world.segments
+    hits = cast_rays(origin, directions, segments.a, segments.b, max_range=MAX_RANGE_M)
+    hit = hits.segment >= 0
+    seg = np.where(hit, hits.segment, 0)
+    ray_length = np.where(hit, hits.distance, 1e6)
+    along_leaf = hits.u * segments.length[seg]
+    colours, z_edges = _column_colours(
+        _surface_book(world), seg, segments.offset[seg] + along_leaf, along_leaf
+    )
+    facing = np.abs(np.einsum("ij,ij->i", directions, segments.normal[seg]))
+    hit_xy = origin[None] + directions * ray_length[:, None]
+    wall_light = (0.72 + 0.28 * facing) * _distance_shade(ray_length)
+    colours[:, :_RIM] *= (wall_light * lighting.brightness(hit_xy))[:, None, None]
+
+    # A height z at depth d projects v = (camera height - z) * focal / d below the centre.
+    z_edges = np.concatenate([[np.full(n_cols, world.wall_height)], z_edges, [np.zeros(n_cols)]])
+    z_edges = np.minimum.accumulate(np.minimum(z_edges, world.wall_height), axis=0)
+    edges = (camera_height - z_edges) * (focal / (ray_length * depth_factor))[None]  # (7, W)
+    can_edges = np.full((3, n_cols), 1e9)
+    can = world.trash_can()
+    if can is not None:
+        can_length, can_light = _can_columns(origin, directions, can.xy, can.radius)
+        front = can_length < ray_length
+        if np.any(front):
+            can_light *= _distance_shade(can_length) * lighting.brightness(np.asarray(can.xy))
+            colours[:, _RIM] = CAN_RIM_RGB * can_light[:, None]
+            colours[:, _CAN] = CAN_RGB * can_light[:, None]
+            can_scale = focal / (np.where(front, can_length, 1.0) * depth_factor)
+            z_can = np.array([can.height, can.height - CAN_RIM_M, 0.0])[:, None]
+            can_edges = np.where(front[None], (camera_height - z_can) * can_scale[None], 1e9)
+            edges = np.minimum(edges, can_edges[:1])  # the can hides the wall below its top
+    return colours, np.concatenate([edges, can_edges])
 
 
 class _Frame(NamedTuple):
@@ -451,7 +469,7 @@ def _add_noise(image: np.ndarray, rng: np.random.Generator | None) -> np.ndarray
     return np.clip(noisy, 0, 255).astype(np.uint8)
 
 
-def _pose(pose) -> tuple[float, float, float]:
+def _pose(pose: PoseLike) -> tuple[float, float, float]:
     if hasattr(pose, "as_array"):
         pose = pose.as_array()
     x, y, theta = np.asarray(pose, dtype=np.float64).reshape(3)
@@ -534,7 +552,11 @@ def _surface_book(world: World) -> _SurfaceBook:
 def _make_surface_book(world: World) -> _SurfaceBook:
     segments = world.segments
     texture = segments.texture.astype(np.int64)
-    unit = lambda salt: (_hash(texture, salt) % np.uint64(10_000)) / 10_000.0  # noqa: E731
+
+    def unit(salt: int) -> np.ndarray:
+        """(S,) a uniform-looking number in [0, 1) per texture id, one stream per salt."""
+        return (_hash(texture, salt) % np.uint64(10_000)) / 10_000.0
+
     base = WALL_PALETTE[_hash(texture, 1) % np.uint64(len(WALL_PALETTE))]
     base = base * (0.95 + 0.1 * unit(2))[:, None]
     seam_period = np.where(unit(3) < 0.3, 1e9, 0.9 + 1.3 * unit(4))
