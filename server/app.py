@@ -18,10 +18,11 @@ from fastapi import FastAPI, HTTPException, Request
 from fastapi.exceptions import RequestValidationError
 from fastapi.responses import FileResponse, JSONResponse
 from fastapi.staticfiles import StaticFiles
+from sqlalchemy import Engine
 from sqlalchemy.orm import Session, sessionmaker
 
 from core.labels import DIRECTIONS, FEATURES
-from core.world import load_world
+from core.world import World, load_world
 from server.live import LiveSession, LiveState
 from server.routes import grids, health, robot
 from server.settings import Settings
@@ -29,17 +30,23 @@ from storage.db import (
     DatabaseUnavailable,
     check_connection,
     make_engine,
+    redacted,
     session_factory,
     transaction,
 )
 from storage.errors import InvalidLabel, MapConflict, NotFound
 from storage.migrate import upgrade
-from storage.repositories import add_grid_example, get_or_create_map
+from storage.repositories import LabelCounts, add_grid_example, count_labels, get_or_create_map
 
 log = logging.getLogger(__name__)
 
 WEB_DIR = Path(__file__).resolve().parent.parent / "web"
-"""The static pages: ``/`` is ``web/index.html``, the rest is under ``/static/``."""
+"""The static pages: ``/`` is ``web/index.html``."""
+
+
+def static_dir() -> Path:
+    """What ``/static/`` serves: ``web/static/`` when there is one, else ``web/``."""
+    return WEB_DIR / "static" if (WEB_DIR / "static").is_dir() else WEB_DIR
 
 
 def save_grid(
@@ -71,6 +78,12 @@ def save_grid(
         return row.id
 
 
+def count_grid_labels(sessions: sessionmaker[Session], map_id: int | None = None) -> LabelCounts:
+    """The labelled-grid counts by direction and feature, in their own transaction."""
+    with transaction(sessions) as session:
+        return count_labels(session=session, map_id=map_id)
+
+
 def _load_scene() -> tuple[type, Callable[..., Any]]:
     """The viser adapter and its proxy router factory, with a clear error if absent."""
     try:
@@ -85,41 +98,52 @@ def _load_scene() -> tuple[type, Callable[..., Any]]:
     return SceneAdapter, make_viser_router
 
 
-@asynccontextmanager
-async def lifespan(app: FastAPI) -> AsyncIterator[None]:
-    """Start the database, the live session and the scene; stop them in reverse."""
-    settings: Settings = app.state.settings
-    world = load_world(settings.map_path)
+def open_database(settings: Settings, world: World) -> tuple[Engine, sessionmaker[Session], int]:
+    """Connect (or raise :class:`DatabaseUnavailable`), migrate, and store the map row.
+
+    Returns the engine, its session factory and the map row's id.
+    """
     engine = make_engine(settings.database_url)
-    live: LiveSession | None = None
-    scene = None
     try:
         check_connection(engine)
         upgrade(engine)
         sessions = session_factory(engine)
         with transaction(sessions) as session:
-            map_id = get_or_create_map(
-                session=session, name=world.name, map_json=world.source_json
-            ).id
-        app.state.engine, app.state.sessions, app.state.map_id = engine, sessions, map_id
-        app.state.save_grid = partial(save_grid, sessions, map_id)
-        live = LiveSession(world, seed=settings.seed, rate_hz=settings.rate_hz)
-        app.state.live = live
+            row = get_or_create_map(session=session, name=world.name, map_json=world.source_json)
+            return engine, sessions, row.id
+    except BaseException:
+        engine.dispose()
+        raise
+
+
+@asynccontextmanager
+async def lifespan(app: FastAPI) -> AsyncIterator[None]:
+    """Start the database, the live session and the scene; stop them in reverse."""
+    settings: Settings = app.state.settings
+    world = load_world(settings.map_path)
+    engine, sessions, map_id = open_database(settings, world)
+    app.state.engine, app.state.sessions, app.state.map_id = engine, sessions, map_id
+    app.state.save_grid = partial(save_grid, sessions, map_id)
+    live = app.state.live = LiveSession(world, seed=settings.seed, rate_hz=settings.rate_hz)
+    scene = None
+    try:
         if settings.start_sim:
             live.start()
         if settings.viser:
             scene_class, _ = _load_scene()
             scene = scene_class(live, host="127.0.0.1", port=settings.viser_port,
-                                save_grid=app.state.save_grid)  # fmt: skip
+                                save_grid=app.state.save_grid,
+                                get_counts=partial(count_grid_labels, sessions))  # fmt: skip
             scene.start()
-        app.state.scene = scene
-        log.info("pavlov is up: map %r (id %d), database %s", world.name, map_id, engine.url)
+            app.state.scene = scene
+        log.info("pavlov is up: map %r (id %d), database %s", world.name, map_id,
+                 redacted(engine.url))  # fmt: skip
         yield
     finally:
+        app.state.scene = None
         if scene is not None:
             scene.stop()
-        if live is not None:
-            live.stop()
+        live.stop()
         engine.dispose()
 
 
@@ -140,10 +164,16 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(grids.router)
     if settings.viser:
         _, make_viser_router = _load_scene()
-        app.include_router(make_viser_router(lambda: app.state.scene.port))
+        app.include_router(make_viser_router(lambda: _scene_port(app)))
     app.add_api_route("/", _index, include_in_schema=False)
-    app.mount("/static", StaticFiles(directory=WEB_DIR, check_dir=False), name="static")
+    app.mount("/static", StaticFiles(directory=static_dir(), check_dir=False), name="static")
     return app
+
+
+def _scene_port(app: FastAPI) -> int | None:
+    """viser's loopback port, or None while the scene is not running."""
+    scene = app.state.scene
+    return None if scene is None else scene.port
 
 
 def _index() -> FileResponse:

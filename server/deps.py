@@ -1,7 +1,8 @@
 """FastAPI dependencies, as ``Annotated`` aliases for the route signatures.
 
 Everything comes from ``request.app.state``, filled by the lifespan of
-:func:`server.app.create_app`.
+:func:`server.app.create_app`. The accessors are ``async`` so that FastAPI calls
+them on the event loop instead of hopping to its thread pool.
 """
 
 from __future__ import annotations
@@ -21,27 +22,27 @@ GridSaver = Callable[[LiveState, dict[str, str], str], int]
 """``save_grid(state, labels, labeller) -> id``: stores a live grid in its own transaction."""
 
 
-def get_settings(request: Request) -> Settings:
+async def get_settings(request: Request) -> Settings:
     """The app's settings."""
     return request.app.state.settings
 
 
-def get_engine(request: Request) -> Engine:
+async def get_engine(request: Request) -> Engine:
     """The database engine."""
     return request.app.state.engine
 
 
-def get_live(request: Request) -> LiveSession:
+async def get_live(request: Request) -> LiveSession:
     """The live session."""
     return request.app.state.live
 
 
-def get_map_id(request: Request) -> int:
+async def get_map_id(request: Request) -> int:
     """The id of the live session's map row."""
     return request.app.state.map_id
 
 
-def get_grid_saver(request: Request) -> GridSaver:
+async def get_grid_saver(request: Request) -> GridSaver:
     """The function that stores a live grid (shared with the viser scene)."""
     return request.app.state.save_grid
 

@@ -165,6 +165,7 @@ class LiveSession:
         """Drive by hand at ``(v m/s, omega rad/s)`` until told otherwise."""
         self.mode = "manual"
         self.velocity = (float(v), float(omega))
+        self._publish()
 
     def set_mode(self, mode: str) -> None:
         """``manual`` or ``wander``."""
@@ -173,6 +174,7 @@ class LiveSession:
         self.mode = mode
         if mode == "manual":
             self.velocity = (0.0, 0.0)
+        self._publish()
 
     def set_paused(self, paused: bool) -> None:
         """Pause or resume stepping (commands are still applied while paused)."""
@@ -184,6 +186,7 @@ class LiveSession:
         if not 0.5 <= rate_hz <= 50.0:
             raise ValueError(f"rate must be between 0.5 and 50 Hz, got {rate_hz}")
         self.rate_hz = float(rate_hz)
+        self._publish()
 
     def reset(self, seed: int | None = None) -> None:
         """Start a new run (a new seed if given)."""

@@ -10,9 +10,6 @@ import io
 from collections.abc import Mapping
 
 import numpy as np
-from matplotlib.backends.backend_agg import FigureCanvasAgg
-from matplotlib.figure import Figure
-from matplotlib.patches import Polygon, Rectangle
 
 PICTURE_PX = 480
 """Width and height of the picture, pixels."""
@@ -41,6 +38,11 @@ def render_grid_png(
     oracle_labels: Mapping[str, str | None],
 ) -> bytes:
     """A ``PICTURE_PX`` square PNG of a (32, 32) log-odds grid: white free, black occupied."""
+    # Imported here: matplotlib takes most of a second to import and only this route needs it.
+    from matplotlib.backends.backend_agg import FigureCanvasAgg
+    from matplotlib.figure import Figure
+    from matplotlib.patches import Polygon, Rectangle
+
     probability = 1.0 / (1.0 + np.exp(-np.asarray(logodds, dtype=np.float64)))
     size_in = PICTURE_PX / _DPI
     figure = Figure(figsize=(size_in, size_in), dpi=_DPI)

@@ -40,9 +40,7 @@ def list_grids(
     limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50,
 ) -> GridPage:
     """One page of grid examples in id order (without their values)."""
-    rows, total = list_grid_examples(
-        session=session, labelled=labelled, offset=offset, limit=limit
-    )
+    rows, total = list_grid_examples(session=session, labelled=labelled, offset=offset, limit=limit)
     items = [grid_summary(row) for row in rows]
     return GridPage(items=items, total=total, offset=offset, limit=limit)
 

@@ -12,7 +12,7 @@ from concurrent.futures import TimeoutError as FutureTimeout
 from typing import Any
 
 import numpy as np
-from fastapi import APIRouter, HTTPException
+from fastapi import APIRouter, HTTPException, Response
 
 from core.labels import DIRECTIONS, FEATURES
 from server.deps import LiveDep
@@ -41,9 +41,9 @@ COMMAND_TIMEOUT_S = 5.0
 
 
 @router.get("", response_model=RobotState)
-def get_robot(live: LiveDep) -> RobotState:
+async def get_robot(live: LiveDep) -> Response:
     """The latest state of the live robot."""
-    return robot_state(live.snapshot())
+    return Response(content=robot_state_json(live.snapshot()), media_type="application/json")
 
 
 @router.post("/command", response_model=RobotState)
@@ -93,6 +93,21 @@ def _action(command: Any) -> Callable[[LiveSession], object]:
         case RateCommand(hz=hz):
             return lambda s: s.set_rate(hz)
     raise AssertionError(f"unhandled command {command!r}")  # pragma: no cover
+
+
+_last_encoded: tuple[LiveState, bytes] | None = None
+
+
+def robot_state_json(state: LiveState) -> bytes:
+    """:func:`robot_state` as JSON, encoded once per snapshot (it changes at the sim's rate,
+    while many clients poll it)."""
+    global _last_encoded
+    cached = _last_encoded
+    if cached is not None and cached[0] is state:
+        return cached[1]
+    encoded = robot_state(state).model_dump_json().encode()
+    _last_encoded = (state, encoded)
+    return encoded
 
 
 def robot_state(state: LiveState) -> RobotState:

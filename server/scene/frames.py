@@ -107,6 +107,37 @@ def logodds_colours(logodds: np.ndarray, limit: float = 3.5) -> np.ndarray:
     return np.round(rgb).astype(np.uint8)
 
 
+def logodds_alpha(logodds: np.ndarray, limit: float = 3.5) -> np.ndarray:
+    """uint8 opacity of log-odds: unknown faint, free light, occupied nearly opaque."""
+    strength = np.clip(np.asarray(logodds, dtype=np.float64) / limit, -1.0, 1.0)
+    alpha = np.where(strength > 0, 0.3 + 0.68 * strength, 0.3 + 0.35 * -strength)
+    return np.round(255 * alpha).astype(np.uint8)
+
+
+def grid_texture(logodds: np.ndarray, scale: int = 8) -> np.ndarray:
+    """The (32, 32) grid as an RGBA texture for viser's image plane in the robot frame.
+
+    viser draws an image in its node's x-y plane with image columns along +x and
+    rows along +y. The grid's row r lies at ``x_robot = 3.2 - (r + 0.5) * 0.2`` and
+    its column c at ``y_robot = 3.2 - (c + 0.5) * 0.2``, so texture pixel (i, j)
+    shows grid cell ``(31 - j, 31 - i)``: ``G[::-1, ::-1].T``. Each cell is
+    ``scale`` pixels wide with a faint line between cells (no filtering blur).
+
+    Returns:
+        ``(32*scale, 32*scale, 4)`` uint8 RGBA.
+    """
+    cells = np.asarray(logodds)[::-1, ::-1].T
+    rgba = np.concatenate([logodds_colours(cells), logodds_alpha(cells)[..., None]], axis=-1)
+    texture = np.repeat(np.repeat(rgba, scale, axis=0), scale, axis=1)
+    texture[scale - 1 :: scale, :, :3] = (texture[scale - 1 :: scale, :, :3] * 0.85).astype(
+        np.uint8
+    )
+    texture[:, scale - 1 :: scale, :3] = (texture[:, scale - 1 :: scale, :3] * 0.85).astype(
+        np.uint8
+    )
+    return texture
+
+
 def grid_picture(logodds: np.ndarray, scale: int = 6) -> np.ndarray:
     """The (32, 32) grid as an RGB picture, robot facing up, quadrant lines drawn.
 

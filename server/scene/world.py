@@ -23,7 +23,7 @@ import viser
 from core.world.model import KIND_DOOR, World
 from server.scene import frames
 
-WALL_DISPLAY_HEIGHT = 0.7
+WALL_DISPLAY_HEIGHT = 0.6
 """Metres: how tall walls are drawn (the map's walls are 2.5 m; those would hide the robot)."""
 WALL_THICKNESS = 0.08
 """Metres: walls are segments; they are drawn this thick, centred on the segment."""
@@ -83,7 +83,7 @@ def add_world(server: viser.ViserServer, world: World) -> dict[str, object]:
         section_size=5.0,
         cell_color=(214, 212, 206),
         section_color=(180, 178, 172),
-        position=(0.0, 0.0, 0.0115),
+        position=(0.0, 0.0, 0.012),  # relative to the floor box: just above its top
     )
 
     handles["/world/walls"] = _add_walls(server, world)

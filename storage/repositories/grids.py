@@ -63,6 +63,7 @@ def add_grid_example(
     tx, ty, ttheta = as_pose(true_pose, "true_pose")
     ox, oy, otheta = as_pose(odom_pose, "odom_pose")
     row = GridExample(
+        created_at=utc_now(),  # now, not at flush, so it never follows labelled_at
         map_id=map_id,
         seed=int(seed),
         occupancy_logodds=encode_grid(occupancy_logodds),

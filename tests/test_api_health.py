@@ -1,0 +1,97 @@
+"""The app's frame: health, docs, the lifespan, JSON errors."""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+
+import pytest
+from fastapi.testclient import TestClient
+
+from server.app import WEB_DIR, create_app
+from server.settings import Settings
+from storage.db import DatabaseUnavailable, make_engine
+
+UNREACHABLE_DB = "postgresql+psycopg://postgres@127.0.0.1:1/none"
+
+
+@pytest.fixture
+def client(db_url: str) -> Iterator[TestClient]:
+    """A client of an API-only app whose live session steps only when told to."""
+    app = create_app(Settings(db_url=db_url, viser=False, start_sim=False))
+    with TestClient(app) as test_client:
+        yield test_client
+
+
+def test_health_reports_database_and_sim(client: TestClient) -> None:
+    response = client.get("/api/health")
+    assert response.status_code == 200
+    body = response.json()
+    assert body["status"] == "ok"
+    assert body["database"] == "ok"
+    assert body["sim_running"] is False
+    assert body["step"] == 0
+    assert body["version"]
+
+
+def test_health_after_the_database_goes_away_is_503(client: TestClient) -> None:
+    client.app.state.engine.dispose()
+    client.app.state.engine = make_engine(UNREACHABLE_DB)
+    response = client.get("/api/health")
+    assert response.status_code == 503
+    assert "127.0.0.1:1" in response.json()["detail"]
+
+
+def test_docs_and_openapi_are_served(client: TestClient) -> None:
+    assert client.get("/docs").status_code == 200
+    paths = client.get("/openapi.json").json()["paths"]
+    for path in ("/api/health", "/api/robot", "/api/robot/command", "/api/grids",
+                 "/api/grids/{grid_id}", "/api/grids/{grid_id}.png",
+                 "/api/grids/{grid_id}/labels", "/api/grids/counts"):  # fmt: skip
+        assert path in paths
+
+
+def test_index_page_is_served(client: TestClient) -> None:
+    if not (WEB_DIR / "index.html").is_file():
+        pytest.skip("web/index.html is not there yet")
+    response = client.get("/")
+    assert response.status_code == 200
+    assert response.headers["content-type"].startswith("text/html")
+
+
+def test_unknown_route_is_json_404(client: TestClient) -> None:
+    response = client.get("/api/nothing-here")
+    assert response.status_code == 404
+    assert response.json() == {"detail": "Not Found"}
+
+
+def test_create_app_connects_to_nothing() -> None:
+    app = create_app(Settings(db_url=UNREACHABLE_DB, viser=False))
+    assert app.title == "Pavlov"
+    with pytest.raises(DatabaseUnavailable, match="127.0.0.1:1"), TestClient(app):
+        pass
+
+
+def test_lifespan_starts_and_stops_the_sim_thread(tmp_path) -> None:
+    settings = Settings(db_url=f"sqlite:///{tmp_path / 'p.sqlite'}", viser=False, rate_hz=50.0)
+    app = create_app(settings)
+    with TestClient(app) as client:
+        live = app.state.live
+        assert live.running
+        assert client.get("/api/health").json()["sim_running"] is True
+        # A command goes through the sim thread's queue and is answered.
+        body = client.post("/api/robot/command", json={"action": "step"}).json()
+        assert body["step"] >= 1
+    assert not live.running
+
+
+def test_scene_starts_and_stops_with_the_app(tmp_path) -> None:
+    pytest.importorskip("server.scene.proxy", reason="the viser scene is not there yet")
+    settings = Settings(db_url=f"sqlite:///{tmp_path / 'p.sqlite'}", start_sim=False)
+    app = create_app(settings)
+    with TestClient(app) as client:
+        scene = app.state.scene
+        assert scene is not None and isinstance(scene.port, int) and scene.port > 0
+        response = client.get("/viser/")
+        assert response.status_code == 200
+        assert response.headers["content-type"].startswith("text/html")
+    assert app.state.scene is None
