@@ -1,0 +1,91 @@
+"""View-database benchmark: pose difference, feasible-view scans, one TD step.
+
+Usage::
+
+    python benchmarks/bench_views.py          # readable table
+    python benchmarks/bench_views.py --json   # one JSON object
+
+Figures are medians (time.perf_counter); the machine is noisy (10-40% run to run).
+``feasible_scan_ms_*`` include extracting the current panorama's features (ORB) and the
+signature filter plus verifying the ``top_k`` best candidates. ``reward_to_scene_ms`` needs
+the live app (server + viser scene) and is left null here; the lead adds it.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from core.sim.camera import render_panorama
+from core.sim.lighting import Lighting
+from core.views.posediff import StoredViewIndex, extract_features, pose_difference, scan
+from core.views.td import epsilon_rejection, td_update
+from core.world import load_world
+
+
+def _median_ms(fn, repeat: int) -> float:
+    times = []
+    for _ in range(repeat):
+        t = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t)
+    return float(np.median(times) * 1e3)
+
+
+def run() -> dict[str, float | None | str]:
+    """All figures, as a dict."""
+    world = load_world()
+    rng = np.random.default_rng(0)
+    xy = np.asarray(world.nodes.xy)
+    light = Lighting.neutral()
+    picks = rng.integers(len(xy), size=1000)
+    panos = [render_panorama(world, (*xy[i], rng.uniform(-np.pi, np.pi)), light) for i in picks]
+    feats = [extract_features(p) for p in panos]
+    query_pano = render_panorama(world, (xy[picks[0]][0] + 0.6, xy[picks[0]][1], 0.4), light)
+    query = extract_features(query_pano)
+    pair_ms = _median_ms(lambda: pose_difference(feats[0], query), 200)
+    extract_ms = _median_ms(lambda: extract_features(query_pano), 50)
+    idx43 = StoredViewIndex.build(feats[:43])
+    idx1000 = StoredViewIndex.build(feats)
+    scan43 = _median_ms(lambda: scan(extract_features(query_pano), idx43), 50)
+    scan1000 = _median_ms(lambda: scan(extract_features(query_pano), idx1000), 50)
+    scan43_all = _median_ms(lambda: scan(extract_features(query_pano), idx43, top_k=43), 20)
+    values = rng.uniform(-1e-7, 1e-7, 43)
+    active = np.array([3, 9, 17])
+    nxt = np.array([9, 17, 21, 30])
+    step_rng = np.random.default_rng(1)
+
+    def step() -> None:
+        epsilon_rejection(values, active, 0.5, step_rng)
+        td_update(values, active, -1.0, nxt, 0.9, 0.9)
+
+    td_us = _median_ms(step, 5000) * 1e3
+    return {
+        "pose_diff_ms": pair_ms,
+        "extract_features_ms": extract_ms,
+        "feasible_scan_ms_43": scan43,
+        "feasible_scan_ms_43_exhaustive": scan43_all,
+        "feasible_scan_ms_1000": scan1000,
+        "td_step_us": td_us,
+        "reward_to_scene_ms": None,
+        "reward_to_scene_note": "needs the live app (server + viser scene); added by the lead",
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--json", action="store_true")
+    args = ap.parse_args()
+    res = run()
+    if args.json:
+        print(json.dumps(res))
+        return
+    for k, v in res.items():
+        print(f"{k:34s} {v if isinstance(v, str) or v is None else f'{v:.3f}'}")
+
+
+if __name__ == "__main__":
+    main()

@@ -1,0 +1,257 @@
+"""``pavlov experiment teach``: teach Room A, Room B and the Lab with the emulated teacher.
+
+Pipeline: panoramas on the capture grid (:mod:`core.views.capture`), 43 stored views, the
+pose difference between every capture pose and every stored view computed once and cached
+(``DIR/posediff_cache.npz``, reused by later runs with the same map and seed), then each task
+learned independently with epsilon-rejection and epsilon-greedy over ``--seeds`` learning
+seeds. Writes ``DIR/results.json``, ``DIR/report.md`` and the figures ``values_map.png``
+(paper's Fig. 4), ``values_3d.png`` (Fig. 5), ``goal_views.png`` (Fig. 6) and
+``success.png``. Progress goes to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from pathlib import Path
+
+import numpy as np
+
+from core.views.cache import MemoryPoseDiffCache, fill_cache
+from core.views.capture import capture_grid, choose_stored_views
+from core.views.posediff import extract_features, pose_difference
+from core.views.td import TDParams
+from core.views.teacher import EmulatedTeacher
+from core.views.training import build_view_world, destination_mask, train_task
+from core.world import load_world
+
+TASKS: tuple[str, ...] = ("A", "B", "Lab")
+N_VIEWS = 43
+
+
+def _log(msg: str) -> None:
+    print(f"[teach] {msg}", file=sys.stderr, flush=True)
+
+
+def posediff_quality(capture, views, cache) -> dict[str, float]:
+    """Direction error and false-feasibility rate of the cached estimates vs hidden poses."""
+    errs, feas, false, n = [], 0, 0, 0
+    p = capture.poses
+    for s in range(len(capture)):
+        for v, ci in enumerate(views):
+            d = cache.get(s, v)
+            n += 1
+            if not d.feasible:
+                continue
+            feas += 1
+            delta = p[ci, :2] - p[s, :2]
+            if np.hypot(*delta) < 1e-9 or not np.isfinite(d.direction):
+                continue
+            truth = np.arctan2(delta[1], delta[0]) - p[s, 2]
+            e = abs((d.direction - truth + np.pi) % (2 * np.pi) - np.pi)
+            errs.append(np.degrees(e))
+            false += int(e > np.radians(45.0))
+    errs_a = np.array(errs) if errs else np.array([np.nan])
+    return {
+        "pairs": n,
+        "feasible_pairs": feas,
+        "direction_error_deg_median": float(np.nanmedian(errs_a)),
+        "direction_error_deg_p90": float(np.nanpercentile(errs_a, 90)),
+        "false_feasibility_rate": false / max(feas, 1),
+    }
+
+
+def _plots(out: Path, world, capture, views, values: dict[str, np.ndarray], curves) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    xy = capture.poses[views, :2]
+    fig, ax = plt.subplots(figsize=(10, 7))
+    for a, b in zip(world.segments.a, world.segments.b, strict=True):
+        ax.plot([a[0], b[0]], [a[1], b[1]], "k-", lw=1)
+    offsets = {"A": (0.0, 0.25), "Lab": (-0.25, -0.2), "B": (0.25, -0.2)}
+    for task, vals in values.items():
+        lo, hi = float(vals.min()), float(vals.max())
+        g = (vals - lo) / (hi - lo + 1e-12)
+        dx, dy = offsets.get(task, (0.0, 0.0))
+        ax.scatter(
+            xy[:, 0] + dx,
+            xy[:, 1] + dy,
+            c=1.0 - g,
+            cmap="gray",
+            vmin=0,
+            vmax=1,
+            marker="s",
+            s=60,
+            edgecolors="k",
+            linewidths=0.5,
+        )
+    ax.set_aspect("equal")
+    ax.set_title("Values per stored view (top: A, bottom-left: Lab, bottom-right: B; dark = high)")
+    fig.savefig(out / "values_map.png", dpi=110)
+    plt.close(fig)
+
+    fig = plt.figure(figsize=(7, 6))
+    ax3 = fig.add_subplot(projection="3d")
+    ax3.scatter(values["A"], values["B"], values["Lab"])
+    ax3.set_xlabel("A")
+    ax3.set_ylabel("B")
+    ax3.set_zlabel("Lab")
+    fig.savefig(out / "values_3d.png", dpi=110)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(len(values), 1, figsize=(10, 2.2 * len(values)))
+    for ax, (task, vals) in zip(np.atleast_1d(axes), values.items(), strict=True):
+        best = int(np.argmax(vals))
+        ax.imshow(capture.panoramas[views[best]], cmap="gray", vmin=0, vmax=255)
+        ax.set_title(f"{task}: top-valued view {best} (in {capture.rooms[views[best]] or '-'})")
+        ax.axis("off")
+    fig.tight_layout()
+    fig.savefig(out / "goal_views.png", dpi=110)
+    plt.close(fig)
+
+    fig, ax = plt.subplots(figsize=(8, 4))
+    for (task, pol), c in curves.items():
+        ax.plot(np.arange(1, len(c) + 1), c, label=f"{task} {pol}")
+    ax.axhline(0.9, color="k", ls=":")
+    ax.set_xlabel("epoch")
+    ax.set_ylabel("greedy success rate")
+    ax.legend(fontsize=7)
+    fig.savefig(out / "success.png", dpi=110)
+    plt.close(fig)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """Run the teaching experiment; returns the process exit code."""
+    ap = argparse.ArgumentParser(prog="pavlov experiment teach", description=__doc__)
+    ap.add_argument("--map", default=None, help="world JSON (default: the built-in office)")
+    ap.add_argument("--seed", type=int, default=0, help="capture headings and stored views")
+    ap.add_argument("--policy", choices=("rejection", "greedy", "both"), default="both")
+    ap.add_argument("--seeds", type=int, default=5, help="learning seeds per task and policy")
+    ap.add_argument("--move", choices=("paper", "estimated"), default="paper")
+    ap.add_argument("--out", required=True)
+    ap.add_argument("--quick", action="store_true", help="10 epochs, 2 seeds")
+    args = ap.parse_args(argv)
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    world = load_world(args.map) if args.map else load_world()
+    capture = capture_grid(world, np.random.default_rng([args.seed, 0]))
+    views = choose_stored_views(
+        capture.poses[:, :2], N_VIEWS, np.random.default_rng([args.seed, 1])
+    )
+    _log(
+        f"{len(capture)} capture poses, {len(views)} stored views "
+        f"({time.perf_counter() - t0:.1f} s)"
+    )
+    cache_path = out / "posediff_cache.npz"
+    cache = MemoryPoseDiffCache.load(cache_path) if cache_path.exists() else MemoryPoseDiffCache()
+    feats: dict[int, object] = {}
+
+    def feat(i: int):
+        if i not in feats:
+            feats[i] = extract_features(capture.panoramas[i])
+        return feats[i]
+
+    pairs = [(s, v) for s in range(len(capture)) for v in range(len(views))]
+    done = fill_cache(
+        cache,
+        pairs,
+        lambda s, v: pose_difference(feat(int(views[v])), feat(s)),
+        progress=lambda k: _log(f"pose differences: {k}/{len(pairs)}"),
+    )
+    if done:
+        cache.save(cache_path)
+    _log(f"pose differences ready ({done} computed, {time.perf_counter() - t0:.1f} s)")
+    quality = posediff_quality(capture, views, cache)
+    vw = build_view_world(capture, views, cache.get, move=args.move)
+    params = TDParams(epochs=10) if args.quick else TDParams()
+    seeds = 2 if args.quick else args.seeds
+    policies = ("rejection", "greedy") if args.policy == "both" else (args.policy,)
+    results: dict[str, object] = {
+        "map": world.name,
+        "seed": args.seed,
+        "seeds": seeds,
+        "move": args.move,
+        "params": params.__dict__,
+        "n_views": len(views),
+        "n_capture": len(capture),
+        "feasible_per_pose_mean": float(vw.feasible_mask.sum(axis=1).mean()),
+        "poses_without_feasible_view": int((vw.feasible_mask.sum(axis=1) == 0).sum()),
+        "posediff": quality,
+        "tasks": {},
+    }
+    final_values: dict[str, np.ndarray] = {}
+    curves: dict[tuple[str, str], list[float]] = {}
+    for task in TASKS:
+        teacher = EmulatedTeacher(world, task)
+        entry: dict[str, object] = {"untrained_success": None, "policies": {}}
+        for pol in policies:
+            runs = [
+                train_task(
+                    vw, teacher, np.random.default_rng([args.seed, 7, s]), policy=pol, params=params
+                )
+                for s in range(seeds)
+            ]
+            succ = np.array([r.success for r in runs])
+            mean_curve = succ.mean(axis=0)
+            e90 = [r.epochs_to_90 for r in runs]
+            entry["policies"][pol] = {
+                "success_rate": float(succ[:, -1].mean()),
+                "success_rate_per_seed": succ[:, -1].tolist(),
+                "success_per_epoch": mean_curve.tolist(),
+                "epochs_to_90_per_seed": e90,
+                "epochs_to_90_mean_curve": next(
+                    (i + 1 for i, s in enumerate(mean_curve) if s >= 0.9), None
+                ),
+                "teacher_signals": int(np.mean([r.signals for r in runs])),
+                "teacher_signals_per_seed": [r.signals for r in runs],
+            }
+            curves[(task, pol)] = mean_curve.tolist()
+            if pol == policies[0]:
+                final_values[task] = runs[0].values.copy()
+            _log(f"{task} {pol}: success {succ[:, -1].mean():.3f}, epochs_to_90 {e90}")
+        from core.views.training import greedy_success
+        from core.views.values import init_values
+
+        untrained = init_values(1, len(views), np.random.default_rng([args.seed, 9]))[0]
+        entry["untrained_success"] = greedy_success(vw, untrained, destination_mask(vw, teacher))
+        entry["success_rate"] = entry["policies"][policies[0]]["success_rate"]
+        entry["epochs_to_90"] = {
+            p: entry["policies"][p]["epochs_to_90_mean_curve"] for p in policies
+        }
+        results["tasks"][task] = entry
+    results["seconds"] = time.perf_counter() - t0
+    (out / "results.json").write_text(json.dumps(results, indent=2))
+    _plots(out, world, capture, views, final_values, curves)
+    lines = [
+        "# Teaching experiment",
+        "",
+        f"map {world.name}, {len(capture)} capture poses, {len(views)} stored views, "
+        f"{seeds} seeds, move={args.move}",
+        "",
+        f"pose difference: {json.dumps(quality)}",
+        f"feasible views per pose (mean): {results['feasible_per_pose_mean']:.2f}; "
+        f"poses with none: {results['poses_without_feasible_view']}",
+        "",
+        "| task | policy | success | epochs to 90% (mean curve) | signals |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for task, entry in results["tasks"].items():
+        for pol, r in entry["policies"].items():
+            lines.append(
+                f"| {task} | {pol} | {r['success_rate']:.3f} | "
+                f"{r['epochs_to_90_mean_curve']} | {r['teacher_signals']} |"
+            )
+        lines.append(f"| {task} | untrained | {entry['untrained_success']:.3f} | - | - |")
+    (out / "report.md").write_text("\n".join(lines) + "\n")
+    _log(f"done in {time.perf_counter() - t0:.1f} s -> {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))

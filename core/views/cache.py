@@ -1,0 +1,107 @@
+"""A cache of pose-difference estimates between capture poses and stored views.
+
+Image matching is done once per (capture index, view index) pair; an experiment of 15,000
+steps then only looks estimates up. :class:`PoseDiffCache` is the interface (the server may
+keep the cache in its database); :class:`MemoryPoseDiffCache` is a dict that saves to and
+loads from an ``.npz`` file.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from pathlib import Path
+from typing import Protocol
+
+import numpy as np
+
+from core.views.posediff import PoseDiff
+
+__all__ = ["MemoryPoseDiffCache", "PoseDiffCache", "fill_cache"]
+
+_FIELDS = (
+    "rotation",
+    "direction",
+    "matches",
+    "inliers",
+    "fraction",
+    "parallax",
+    "at_view",
+    "feasible",
+)
+
+
+class PoseDiffCache(Protocol):
+    """Storage for estimates keyed by ``(capture index, view index)``."""
+
+    def get(self, capture: int, view: int) -> PoseDiff | None:
+        """The stored estimate, or None if it was never computed."""
+        ...
+
+    def put(self, capture: int, view: int, estimate: PoseDiff) -> None:
+        """Store an estimate (replacing any earlier one)."""
+        ...
+
+
+class MemoryPoseDiffCache:
+    """An in-memory :class:`PoseDiffCache`, saved as one ``.npz`` of columns."""
+
+    def __init__(self) -> None:
+        self._data: dict[tuple[int, int], PoseDiff] = {}
+
+    def get(self, capture: int, view: int) -> PoseDiff | None:
+        return self._data.get((int(capture), int(view)))
+
+    def put(self, capture: int, view: int, estimate: PoseDiff) -> None:
+        self._data[(int(capture), int(view))] = estimate
+
+    def __len__(self) -> int:
+        return len(self._data)
+
+    def save(self, path: str | Path) -> None:
+        """Write all entries to ``path`` (npz: keys (E, 2) int64 plus one column per field)."""
+        keys = np.array(sorted(self._data), dtype=np.int64).reshape(-1, 2)
+        cols = {
+            f: np.array([getattr(self._data[tuple(k)], f) for k in keys.tolist()]) for f in _FIELDS
+        }
+        np.savez_compressed(path, keys=keys, **cols)
+
+    @classmethod
+    def load(cls, path: str | Path) -> MemoryPoseDiffCache:
+        """Read a cache written by :meth:`save`."""
+        cache = cls()
+        with np.load(path) as data:
+            keys = data["keys"]
+            cols = {f: data[f] for f in _FIELDS}
+        for e, (c, v) in enumerate(keys.tolist()):
+            cache._data[(c, v)] = PoseDiff(
+                rotation=float(cols["rotation"][e]),
+                direction=float(cols["direction"][e]),
+                matches=int(cols["matches"][e]),
+                inliers=int(cols["inliers"][e]),
+                fraction=float(cols["fraction"][e]),
+                parallax=float(cols["parallax"][e]),
+                at_view=bool(cols["at_view"][e]),
+                feasible=bool(cols["feasible"][e]),
+            )
+        return cache
+
+
+def fill_cache(
+    cache: PoseDiffCache,
+    pairs: Iterable[tuple[int, int]],
+    estimate: Callable[[int, int], PoseDiff],
+    progress: Callable[[int], None] | None = None,
+) -> int:
+    """Compute ``estimate(capture, view)`` for every pair the cache lacks.
+
+    Returns:
+        How many estimates were computed.
+    """
+    done = 0
+    for capture, view in pairs:
+        if cache.get(capture, view) is None:
+            cache.put(capture, view, estimate(capture, view))
+            done += 1
+            if progress is not None and done % 5000 == 0:
+                progress(done)
+    return done

@@ -1,0 +1,143 @@
+"""Capturing views: panoramas on a dense grid of poses, and the subset that is stored.
+
+As in the paper's experiment (its Figure 3), the robot is placed on a dense grid over the
+corridors and rooms and a panorama is taken at every grid pose. A subset of them becomes the
+database of *stored views* (43 by default); the others only emulate the robot's motion in
+experiments, so that every task is learned under identical conditions.
+
+The capture positions are the world's topological nodes (a 1 m lattice, door openings
+included); each gets one heading drawn from an ``rng`` (headings do not matter: the pose
+difference aligns the panoramas' rotation first). Poses are kept for plots, tests and the
+motion emulator only -- nothing that learns or navigates reads them.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.geometry import cast_rays
+from core.sim.camera import render_panorama
+from core.sim.lighting import Lighting
+from core.world.model import World
+
+__all__ = ["CaptureSet", "capture_grid", "choose_stored_views", "lattice_neighbors"]
+
+NEIGHBOR_RADIUS_M = 1.5
+"""Grid poses at most this far apart (with a clear line between them) are neighbours:
+the 8-neighbourhood of the 1 m lattice."""
+
+
+@dataclass(frozen=True)
+class CaptureSet:
+    """Panoramas taken on a grid of poses.
+
+    Attributes:
+        poses: (N, 3) float64 ``x, y`` (m), ``theta`` (rad) -- hidden truth, for plots,
+            tests and the motion emulator only.
+        panoramas: (N, 120, 720) uint8 grey panoramas (see :func:`render_panorama`).
+        neighbors: (N, K) int64 indices of the neighbouring grid poses, -1 padded.
+        rooms: (N,) room (or corridor) name of each pose, ``""`` where none.
+    """
+
+    poses: np.ndarray
+    panoramas: np.ndarray
+    neighbors: np.ndarray
+    rooms: tuple[str, ...]
+
+    def __len__(self) -> int:
+        return int(self.poses.shape[0])
+
+
+def lattice_neighbors(
+    world: World, xy: np.ndarray, radius: float = NEIGHBOR_RADIUS_M
+) -> np.ndarray:
+    """Neighbouring grid positions: within ``radius`` metres and no wall on the line between.
+
+    Args:
+        world: the floor plan (its solid segments block a move).
+        xy: (N, 2) positions, metres.
+        radius: neighbour radius, metres.
+
+    Returns:
+        (N, K) int64 neighbour indices, sorted by distance, -1 padded.
+    """
+    xy = np.asarray(xy, dtype=np.float64)
+    seg = world.segments
+    rows: list[list[int]] = []
+    for i, p in enumerate(xy):
+        d = np.linalg.norm(xy - p[None], axis=1)
+        cand = np.flatnonzero((d > 1e-9) & (d <= radius + 1e-9))
+        cand = cand[np.argsort(d[cand], kind="stable")]
+        keep: list[int] = []
+        if cand.size:
+            dirs = (xy[cand] - p[None]) / d[cand, None]
+            hits = cast_rays(p, dirs, seg.a, seg.b, max_range=float(radius) + 0.1)
+            keep = [int(c) for c, h in zip(cand, hits.distance, strict=True) if h > d[c] + 1e-6]
+        del i
+        rows.append(keep)
+    width = max((len(r) for r in rows), default=0)
+    out = np.full((len(rows), max(width, 1)), -1, dtype=np.int64)
+    for i, r in enumerate(rows):
+        out[i, : len(r)] = r
+    return out
+
+
+def capture_grid(
+    world: World,
+    rng: np.random.Generator,
+    *,
+    lighting: Lighting | None = None,
+    vary_lighting: bool = False,
+) -> CaptureSet:
+    """Render a panorama at every topological node of ``world`` with a random heading.
+
+    Args:
+        world: the floor plan.
+        rng: draws the headings (uniform on [-pi, pi)) and, with ``vary_lighting``, the
+            lighting of each capture.
+        lighting: the lighting of every capture (default :meth:`Lighting.neutral`).
+        vary_lighting: draw a fresh :meth:`Lighting.sample` for each capture instead.
+
+    Returns:
+        The capture set (about 3 ms of rendering per pose).
+    """
+    xy = np.asarray(world.nodes.xy, dtype=np.float64)
+    theta = rng.uniform(-np.pi, np.pi, size=len(xy))
+    poses = np.column_stack([xy, theta])
+    base = lighting if lighting is not None else Lighting.neutral()
+    panoramas = np.empty((len(xy), 120, 720), dtype=np.uint8)
+    for k, pose in enumerate(poses):
+        light = Lighting.sample(rng) if vary_lighting else base
+        panoramas[k] = render_panorama(world, pose, light)
+    rooms = tuple(world.room_at(p + 1e-6) or "" for p in xy)
+    return CaptureSet(poses, panoramas, lattice_neighbors(world, xy), rooms)
+
+
+def choose_stored_views(xy: np.ndarray, n_views: int, rng: np.random.Generator) -> np.ndarray:
+    """Spread ``n_views`` stored views over the capture positions by farthest-point sampling.
+
+    The first view is drawn at random; each next one is the capture position farthest from
+    all chosen so far (ties broken by the lowest index).
+
+    Args:
+        xy: (N, 2) capture positions, metres (used only to spread the views, as a person
+            walking the robot around would).
+        n_views: how many to choose (at most N).
+        rng: draws the first view.
+
+    Returns:
+        (n_views,) int64 capture indices, in the order chosen.
+    """
+    xy = np.asarray(xy, dtype=np.float64)
+    n = len(xy)
+    if not 0 < n_views <= n:
+        raise ValueError(f"n_views must be in 1..{n}, got {n_views}")
+    chosen = [int(rng.integers(n))]
+    dist = np.linalg.norm(xy - xy[chosen[0]][None], axis=1)
+    while len(chosen) < n_views:
+        nxt = int(np.argmax(dist))
+        chosen.append(nxt)
+        dist = np.minimum(dist, np.linalg.norm(xy - xy[nxt][None], axis=1))
+    return np.array(chosen, dtype=np.int64)
