@@ -61,6 +61,7 @@ class SceneAdapter:
         self.world_nodes: dict[str, object] = {}
         self._latest: LiveState | None = None
         self._latest_lock = threading.Lock()
+        self._render_lock = threading.Lock()  # one frame at a time, whoever draws it
         self._wake = threading.Event()
         self._stopping = threading.Event()
         self._thread: threading.Thread | None = None
@@ -88,6 +89,9 @@ class SceneAdapter:
             show_share_button=False,
             brand_color=(41, 98, 155),
         )
+        # Dock the control panel beside the canvas so that it never covers the map.
+        server.gui.main_panel.dock_right()
+        server.gui.main_panel.set_width(320)
         self._place_camera(server)
         self.world_nodes = add_world(server, self.live.world)
         self.robot = RobotView(
@@ -120,7 +124,7 @@ class SceneAdapter:
         server, robot, gui = self.server, self.robot, self.gui
         if server is None or robot is None or gui is None:
             return
-        with server.atomic():
+        with self._render_lock, server.atomic():
             robot.update(state)
             gui.sync(state)
 
@@ -134,16 +138,16 @@ class SceneAdapter:
             confidences: direction -> probability in [0, 1] of that feature.
         """
         if self.server is not None and self.robot is not None:
-            with self.server.atomic():
+            with self._render_lock, self.server.atomic():
                 self.robot.set_prediction(labels, confidences)
 
     def _place_camera(self, server: viser.ViserServer) -> None:
         xmin, ymin, xmax, ymax = self.live.world.bounds
         cx, cy = (xmin + xmax) / 2, (ymin + ymax) / 2
         span = max(xmax - xmin, ymax - ymin)
-        # Look down at the map from the south, a little steeper than 45 degrees.
-        server.initial_camera.look_at = (cx, cy + 0.02 * span, 0.0)
-        server.initial_camera.position = (cx, cy - 0.42 * span, 0.52 * span)
+        # Look down at the map from the south, steeply, so the whole floor fits.
+        server.initial_camera.look_at = (cx, cy - 0.03 * span, 0.0)
+        server.initial_camera.position = (cx, cy - 0.42 * span, 0.8 * span)
         server.initial_camera.up = (0.0, 0.0, 1.0)
 
     # ------------------------------------------------------------------ following

@@ -56,8 +56,8 @@ def T_world_robot(pose: np.ndarray, z: float = 0.0) -> Transform:
 # --- colours (RGB uint8) -------------------------------------------------------------------
 
 FLOOR = (236, 234, 228)
-WALL_SMOOTH = (112, 158, 204)  # smooth walls reflect sonar specularly: cool, glassy blue
-WALL_ROUGH = (181, 148, 118)  # rough walls scatter: warm, plaster brown
+WALL_SMOOTH = (64, 128, 204)  # smooth walls reflect sonar specularly: cool, glassy blue
+WALL_ROUGH = (168, 112, 64)  # rough walls scatter: warm, plaster brown
 DOOR_CLOSED = (196, 84, 60)
 DOOR_OPEN = (80, 170, 100)
 ROBOT = (52, 73, 94)
@@ -105,37 +105,6 @@ def logodds_colours(logodds: np.ndarray, limit: float = 3.5) -> np.ndarray:
     towards = np.where(strength > 0, GRID_OCCUPIED, GRID_FREE)
     rgb = GRID_UNKNOWN + np.abs(strength) * (towards - GRID_UNKNOWN)
     return np.round(rgb).astype(np.uint8)
-
-
-def logodds_alpha(logodds: np.ndarray, limit: float = 3.5) -> np.ndarray:
-    """uint8 opacity of log-odds: unknown faint, free light, occupied nearly opaque."""
-    strength = np.clip(np.asarray(logodds, dtype=np.float64) / limit, -1.0, 1.0)
-    alpha = np.where(strength > 0, 0.3 + 0.68 * strength, 0.3 + 0.35 * -strength)
-    return np.round(255 * alpha).astype(np.uint8)
-
-
-def grid_texture(logodds: np.ndarray, scale: int = 8) -> np.ndarray:
-    """The (32, 32) grid as an RGBA texture for viser's image plane in the robot frame.
-
-    viser draws an image in its node's x-y plane with image columns along +x and
-    rows along +y. The grid's row r lies at ``x_robot = 3.2 - (r + 0.5) * 0.2`` and
-    its column c at ``y_robot = 3.2 - (c + 0.5) * 0.2``, so texture pixel (i, j)
-    shows grid cell ``(31 - j, 31 - i)``: ``G[::-1, ::-1].T``. Each cell is
-    ``scale`` pixels wide with a faint line between cells (no filtering blur).
-
-    Returns:
-        ``(32*scale, 32*scale, 4)`` uint8 RGBA.
-    """
-    cells = np.asarray(logodds)[::-1, ::-1].T
-    rgba = np.concatenate([logodds_colours(cells), logodds_alpha(cells)[..., None]], axis=-1)
-    texture = np.repeat(np.repeat(rgba, scale, axis=0), scale, axis=1)
-    texture[scale - 1 :: scale, :, :3] = (texture[scale - 1 :: scale, :, :3] * 0.85).astype(
-        np.uint8
-    )
-    texture[:, scale - 1 :: scale, :3] = (texture[:, scale - 1 :: scale, :3] * 0.85).astype(
-        np.uint8
-    )
-    return texture
 
 
 def grid_picture(logodds: np.ndarray, scale: int = 6) -> np.ndarray:

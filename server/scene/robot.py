@@ -10,8 +10,8 @@ Node paths (all under ``/world``)::
     /world/trails/true           line segments of the last TRAIL_POINTS true positions
     /world/trails/odometric      the same for the odometric pose
     /world/grid                  frame at the true pose: the local grid is in the robot frame
-    /world/grid/occupancy        the 32 x 32 log-odds as one texture on a plane (unlit, so
-                                 its colours are exact): free white, occupied near black
+    /world/grid/occupancy        one point cloud of square cells (unlit, so its colours are
+                                 exact): free white, occupied near black, unknown not drawn
     /world/grid/quadrants        the grid's outline and the cross that halves it
     /world/grid/labels/<dir>     per direction: the oracle's feature (and the detector's)
 
@@ -28,7 +28,7 @@ import numpy as np
 import viser
 
 from core.labels import DIRECTIONS, FEATURES
-from core.perception.grid import GRID_SIZE, HALF_EXTENT
+from core.perception.grid import CELL_SIZE, GRID_SIZE, HALF_EXTENT, cell_centres
 from core.sim.sonar import SonarConfig
 from server.live import LiveState
 from server.scene import frames
@@ -36,11 +36,15 @@ from server.scene.world import WALL_DISPLAY_HEIGHT
 
 ROBOT_HEIGHT = 0.45
 """Metres: the body cylinder (a Nomad 200 is taller; this keeps the floor readable)."""
-SONAR_Z = 0.32
-"""Metres: the height the sonar fans are drawn at (the ring on the robot's top)."""
-GRID_Z = WALL_DISPLAY_HEIGHT + 0.06
-"""Metres: the local grid floats just above the drawn walls, so its occupied cells (which
-lie on the walls) stay visible; cells are translucent by how certain they are."""
+GRID_Z = WALL_DISPLAY_HEIGHT + 0.04
+"""Metres: the local grid floats just above the drawn walls, so that its occupied cells
+(which lie on the walls) stay visible; the robot's body pokes through it."""
+SONAR_Z = GRID_Z + 0.05
+"""Metres: the height the sonar fans are drawn at (just over the grid)."""
+TRAIL_Z = GRID_Z + 0.02
+"""Metres: the trails are drawn over the grid too."""
+UNKNOWN_LOGODDS = 0.05
+"""Cells with |log-odds| below this are unknown and not drawn (the floor shows through)."""
 TRAIL_POINTS = 600
 """The trails keep this many positions (the oldest drop off)."""
 TRAIL_STEP = 0.03
@@ -115,15 +119,13 @@ class RobotView:
     def _add_grid(self) -> None:
         scene = self._server.scene
         self.grid = scene.add_frame("/world/grid", show_axes=False)
-        self.occupancy = scene.add_image(
+        self.occupancy = scene.add_point_cloud(
             "/world/grid/occupancy",
-            frames.grid_texture(np.zeros((GRID_SIZE, GRID_SIZE), dtype=np.float32)),
-            render_width=2 * HALF_EXTENT,
-            render_height=2 * HALF_EXTENT,
-            format="png",
-            position=(0.0, 0.0, GRID_Z),
-            cast_shadow=False,
-            receive_shadow=False,
+            *occupancy_points(np.zeros((GRID_SIZE, GRID_SIZE), dtype=np.float32)),
+            point_size=CELL_SIZE * 0.94,
+            point_shape="square",
+            point_shading="flat",
+            precision="float32",
         )
         h, z = HALF_EXTENT, GRID_Z + 0.012
         corners = [(h, h), (-h, h), (-h, -h), (h, -h)]
@@ -161,7 +163,7 @@ class RobotView:
 
         points, colours = sonar_fans(state.sonar, state.specular, self._sonar)
         self.sonar.points, self.sonar.colors = points, colours
-        self.occupancy.image = frames.grid_texture(state.grid)
+        self.occupancy.points, self.occupancy.colors = occupancy_points(state.grid)
         self._update_trails(state)
         self._oracle = tuple(FEATURES[int(i)] for i in state.oracle)
         self._update_labels()
@@ -203,6 +205,25 @@ class RobotView:
             self.trail_odom.points = _segments(self._trail_odom)
 
 
+_CELL_CENTRES = cell_centres().reshape(-1, 2).astype(np.float32)
+
+
+def occupancy_points(logodds: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """The known cells of a (32, 32) grid as points in the grid frame (= robot frame).
+
+    Returns:
+        points (K, 3) float32 metres at ``z = GRID_Z`` and colours (K, 3) uint8, for the
+        K cells with ``|log-odds| >= UNKNOWN_LOGODDS`` (one unknown cell when none is known,
+        so the node always has a point).
+    """
+    flat = np.asarray(logodds, dtype=np.float32).reshape(-1)
+    known = np.flatnonzero(np.abs(flat) >= UNKNOWN_LOGODDS)
+    if known.size == 0:
+        known = np.array([0])
+    points = np.column_stack([_CELL_CENTRES[known], np.full(known.size, GRID_Z, np.float32)])
+    return points.astype(np.float32), frames.logodds_colours(flat[known])
+
+
 def _append_if_moved(trail: deque[np.ndarray], pose: np.ndarray) -> bool:
     xy = np.asarray(pose[:2], dtype=np.float64)
     if trail and float(np.hypot(*(xy - trail[-1]))) < TRAIL_STEP:
@@ -211,7 +232,7 @@ def _append_if_moved(trail: deque[np.ndarray], pose: np.ndarray) -> bool:
     return True
 
 
-def _segments(trail: deque[np.ndarray] | list[np.ndarray], z: float = 0.03) -> np.ndarray:
+def _segments(trail: deque[np.ndarray] | list[np.ndarray], z: float = TRAIL_Z) -> np.ndarray:
     """(max(N-1, 1), 2, 3) float32 segments joining consecutive trail points."""
     if len(trail) < 2:
         xy = trail[0] if trail else np.zeros(2)

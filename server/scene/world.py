@@ -5,8 +5,8 @@ Walls are drawn lower than they are (``WALL_DISPLAY_HEIGHT``) so that the teache
 looking down at the floor plan can see the robot behind them; the simulator's
 sonar uses the real height. Node paths::
 
-    /world/floor            a thin box under the whole map
-    /world/floor/grid       1 m grid lines
+    /world/floor/slab       a thin box under the whole map
+    /world/floor/lines      1 m grid lines (world frame)
     /world/walls            one batched node: every wall piece and closed door leaf
     /world/doors            one batched node: a floor strip per door (green open, red closed)
     /world/rooms/<name>     a label per room
@@ -23,9 +23,10 @@ import viser
 from core.world.model import KIND_DOOR, World
 from server.scene import frames
 
-WALL_DISPLAY_HEIGHT = 0.6
-"""Metres: how tall walls are drawn (the map's walls are 2.5 m; those would hide the robot)."""
-WALL_THICKNESS = 0.08
+WALL_DISPLAY_HEIGHT = 0.3
+"""Metres: how tall walls are drawn. The map's walls are 2.5 m: those would hide the robot,
+and the local grid is drawn just above the walls so that its occupied cells show."""
+WALL_THICKNESS = 0.14
 """Metres: walls are segments; they are drawn this thick, centred on the segment."""
 DOOR_STRIP_DEPTH = 0.35
 """Metres across the wall that a door's floor strip covers."""
@@ -67,23 +68,21 @@ def add_world(server: viser.ViserServer, world: World) -> dict[str, object]:
     centre = ((xmin + xmax) / 2, (ymin + ymax) / 2)
 
     handles["/world"] = scene.add_frame("/world", show_axes=False)
-    handles["/world/floor"] = scene.add_box(
-        "/world/floor",
+    handles["/world/floor"] = scene.add_frame("/world/floor", show_axes=False)
+    handles["/world/floor/slab"] = scene.add_box(
+        "/world/floor/slab",
         color=frames.FLOOR,
         dimensions=(width, height, 0.02),
         position=(centre[0], centre[1], -0.011),
         cast_shadow=False,
     )
-    handles["/world/floor/grid"] = scene.add_grid(
-        "/world/floor/grid",
-        width=width,
-        height=height,
-        plane="xy",
-        cell_size=1.0,
-        section_size=5.0,
-        cell_color=(214, 212, 206),
-        section_color=(180, 178, 172),
-        position=(0.0, 0.0, 0.012),  # relative to the floor box: just above its top
+    # Grid lines as plain line segments: viser's add_grid plane is drawn over
+    # translucent nodes (it hid the occupancy texture), so it is not used.
+    line_points, line_colours = _floor_lines(
+        xmin - margin, ymin - margin, xmax + margin, ymax + margin
+    )
+    handles["/world/floor/lines"] = scene.add_line_segments(
+        "/world/floor/lines", line_points, line_colours, thickness=0.015
     )
 
     handles["/world/walls"] = _add_walls(server, world)
@@ -114,6 +113,20 @@ def add_world(server: viser.ViserServer, world: World) -> dict[str, object]:
             position=(float(x), float(y), can.height / 2),
         )
     return handles
+
+
+def _floor_lines(
+    xmin: float, ymin: float, xmax: float, ymax: float, z: float = 0.001
+) -> tuple[np.ndarray, np.ndarray]:
+    """1 m grid lines over the floor, every 5th darker: points (L, 2, 3), colours (L, 2, 3)."""
+    xs = np.arange(np.ceil(xmin), np.floor(xmax) + 1)
+    ys = np.arange(np.ceil(ymin), np.floor(ymax) + 1)
+    vertical = [((x, ymin, z), (x, ymax, z)) for x in xs]
+    horizontal = [((xmin, y, z), (xmax, y, z)) for y in ys]
+    points = np.array(vertical + horizontal, dtype=np.float32)
+    major = np.concatenate([xs % 5 == 0, ys % 5 == 0])
+    colours = np.where(major[:, None, None], (186, 184, 178), (216, 214, 208))
+    return points, np.broadcast_to(colours, points.shape).astype(np.uint8)
 
 
 def _add_walls(server: viser.ViserServer, world: World) -> viser.BatchedMeshHandle:

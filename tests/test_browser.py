@@ -1,0 +1,171 @@
+"""End to end in headless Chromium: open ``/``, wait for the scene, label the live grid
+through viser's GUI, then find the stored row through the API.
+
+Uses Debian's ``/usr/bin/chromium`` through Playwright (never ``playwright install``).
+Skips without it, except on CI (``CI=true``), where a missing browser is a failure.
+Writes ``docs/screenshot.png`` once the scene is drawn.
+"""
+
+from __future__ import annotations
+
+import os
+import socket
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+
+CHROMIUM = Path("/usr/bin/chromium")
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+    "--enable-unsafe-swiftshader",
+]
+SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshot.png"
+SCENE_TIMEOUT_MS = 90_000  # SwiftShader draws about one frame a second here
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+
+def _require_chromium() -> None:
+    if CHROMIUM.exists():
+        return
+    if os.environ.get("CI") == "true":
+        pytest.fail(f"CI=true but {CHROMIUM} is missing: install Debian's chromium package")
+    pytest.skip(f"{CHROMIUM} is missing")
+
+
+def _free_port() -> int:
+    with socket.socket() as sock:
+        sock.bind(("127.0.0.1", 0))
+        return sock.getsockname()[1]
+
+
+@pytest.fixture
+def app_url(tmp_path: Path) -> Iterator[str]:
+    """The full app (database, live session, viser scene) under uvicorn on a free port."""
+    _require_chromium()
+    import uvicorn
+
+    from server.app import create_app
+    from server.settings import Settings
+
+    port = _free_port()
+    settings = Settings(db_url=f"sqlite:///{tmp_path / 'pavlov.db'}", port=port, viser=True)
+    server = uvicorn.Server(
+        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
+    )
+    thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 60
+    while not server.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            pytest.fail("the app did not start")
+        time.sleep(0.05)
+    try:
+        yield f"http://127.0.0.1:{port}"
+    finally:
+        server.should_exit = True
+        thread.join(timeout=15)
+
+
+def _wait_for_scene(frame, timeout_ms: int) -> None:
+    """Until the scene tree holds the map and the robot and two more frames were drawn."""
+    frame.wait_for_function(
+        """() => {
+            const tree = window.__viserSceneTree?.getState?.();
+            return !!tree && ["/world/walls", "/world/robot", "/world/grid/occupancy"]
+                .every((name) => name in tree);
+        }""",
+        timeout=timeout_ms,
+    )
+    drawn = frame.evaluate("() => window.__viserTestpoints?.rendererInfo?.render?.frame ?? 0")
+    frame.wait_for_function(
+        "(n) => (window.__viserTestpoints?.rendererInfo?.render?.frame ?? 0) >= n + 2",
+        arg=drawn,
+        timeout=timeout_ms,
+    )
+
+
+def test_label_the_live_grid_in_the_browser(app_url: str, tmp_path: Path) -> None:
+    from playwright.sync_api import expect, sync_playwright
+
+    chosen = {"front": "door", "left": "wall", "back": "opening", "right": "undefined"}
+    with sync_playwright() as playwright:
+        context = playwright.chromium.launch_persistent_context(
+            str(tmp_path / "chromium-profile"),
+            executable_path=str(CHROMIUM),
+            headless=True,
+            args=CHROMIUM_ARGS,
+            viewport={"width": 1440, "height": 900},
+        )
+        try:
+            page = context.pages[0] if context.pages else context.new_page()
+            page.goto(f"{app_url}/")
+            scene = page.frame_locator("#viser")
+            capture = scene.get_by_role("button", name="Capture")
+            expect(capture).to_be_visible(timeout=SCENE_TIMEOUT_MS)
+            viser_frame = page.frame(url=lambda url: "/viser/" in url)
+            assert viser_frame is not None, "the viser iframe did not load"
+            _wait_for_scene(viser_frame, SCENE_TIMEOUT_MS)
+            expect(page.locator("#health")).to_have_text("live", timeout=10_000)
+            expect(page.locator("#f-front")).not_to_have_text("–", timeout=10_000)
+
+            capture.click()
+            expect(scene.get_by_text("Captured", exact=False).first).to_be_visible(timeout=30_000)
+            for direction, feature in chosen.items():
+                _choose(scene, direction.capitalize(), feature)
+            save = scene.get_by_role("button", name="Save")
+            expect(save).to_be_enabled(timeout=30_000)
+            save.click()
+            expect(scene.get_by_text("Saved grid #", exact=False)).to_be_visible(timeout=30_000)
+
+            # For the picture: let the robot wander a while, with its trails and cones.
+            scene.get_by_text("Wander", exact=True).click()
+            expect(page.locator("#mode")).to_have_text("wander", timeout=30_000)
+            start = int(page.locator("#step").inner_text())
+            page.wait_for_function(
+                "(n) => Number(document.getElementById('step').textContent) >= n",
+                arg=start + 60,
+                timeout=60_000,
+            )
+            _dismiss_software_rendering_notice(scene)
+            _wait_for_scene(viser_frame, SCENE_TIMEOUT_MS)
+            SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+            page.screenshot(path=str(SCREENSHOT))
+        finally:
+            context.close()
+
+    page_of_grids = httpx.get(f"{app_url}/api/grids", params={"labelled": True}).json()
+    assert page_of_grids["total"] == 1
+    row = page_of_grids["items"][0]
+    assert row["labels"] == chosen
+    assert row["labeller"] == "human"
+
+
+def _dismiss_software_rendering_notice(scene) -> None:
+    """Close viser's "software WebGL" notice (SwiftShader here; a GPU shows none)."""
+    notice = scene.locator(".mantine-Notification-root", has_text="Software WebGL")
+    if notice.count():
+        notice.first.locator("button").first.click()
+        notice.first.wait_for(state="detached", timeout=10_000)
+
+
+def _choose(scene, label: str, option: str) -> None:
+    """Pick ``option`` in the viser dropdown labelled ``label`` (a Mantine select)."""
+    dropdown = scene.get_by_role("textbox", name=label)
+    if dropdown.count() == 0:
+        dropdown = scene.get_by_label(label, exact=True)
+    dropdown.click()
+    scene.get_by_role("option", name=option, exact=True).click()
+    expect_value = dropdown.input_value(timeout=10_000)
+    assert expect_value == option, f"{label}: chose {option!r}, the dropdown shows {expect_value!r}"
