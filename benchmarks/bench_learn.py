@@ -19,29 +19,18 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
 import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import torch  # noqa: E402
+from timing import median_us  # noqa: E402
 
 from core.experiments.datasets import collect_camera, collect_grids  # noqa: E402
 from core.experiments.features import GRID_COLLECTION  # noqa: E402
 from core.learn import TrainConfig, Trainer, quadrants_from_grid  # noqa: E402
 from core.learn.hsi import camera_to_input  # noqa: E402
 from core.world import load_world  # noqa: E402
-
-
-def median_us(fn, items, repeats: int) -> float:
-    """Median wall time of ``fn(item)`` in microseconds over ``repeats`` passes."""
-    times = []
-    for _ in range(repeats):
-        for item in items:
-            start = time.perf_counter()
-            fn(item)
-            times.append(time.perf_counter() - start)
-    return statistics.median(times) * 1e6
 
 
 def timed_training(config: TrainConfig, inputs, targets, val_inputs, val_targets) -> tuple:

@@ -13,29 +13,17 @@ from __future__ import annotations
 import argparse
 import json
 import os
-import statistics
-import time
 
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 import numpy as np  # noqa: E402
+from timing import median_us  # noqa: E402
 
 from core.perception import OccupancyGrid  # noqa: E402
 from core.sim.camera import render_camera, render_panorama  # noqa: E402
 from core.sim.env import PavlovSim, SimConfig  # noqa: E402
 from core.sim.wander import Wanderer  # noqa: E402
 from core.world import load_world  # noqa: E402
-
-
-def median_us(fn, items, repeats: int) -> float:
-    """Median wall time of ``fn(item)`` in microseconds over ``repeats`` passes."""
-    times = []
-    for _ in range(repeats):
-        for item in items:
-            start = time.perf_counter()
-            fn(item)
-            times.append(time.perf_counter() - start)
-    return statistics.median(times) * 1e6
 
 
 def main() -> None:
