@@ -26,10 +26,14 @@ from __future__ import annotations
 
 from collections.abc import Callable, Sequence
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 import numpy.typing as npt
 from scipy import sparse
+
+if TYPE_CHECKING:
+    from core.world.model import World
 
 ACTIONS: tuple[str, ...] = ("forward", "turn_left", "turn_right", "turn_around")
 """Abstract actions, in index order 0..3."""
@@ -169,12 +173,23 @@ class TopologicalModel:
         if n and (self.node_neighbors.min() < -1 or self.node_neighbors.max() >= n):
             raise ValueError("node_neighbors entries must be -1 or a node index")
         self.noise = noise if noise is not None else ActionNoise()
+        self.expected: np.ndarray | None = None  # (S, 4) expected features, if tabulated
         self.n_nodes: int = n
         self.n_states: int = n * N_HEADINGS
         self.transitions: dict[str, sparse.csr_array] = {
             "forward": self._forward_matrix(),
             **{name: self._turn_matrix(k) for name, k in _TURN_OFFSETS.items()},
         }
+
+    @classmethod
+    def from_world(cls, world: World, noise: ActionNoise | None = None) -> TopologicalModel:
+        """The model on ``world.nodes``, with ``expected: (S, 4)`` oracle features set.
+
+        See :func:`core.nav.map_model.world_model`.
+        """
+        from core.nav.map_model import world_model
+
+        return world_model(world, noise)
 
     # --- state ids -------------------------------------------------------------
     @staticmethod
