@@ -23,8 +23,9 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from core.labels import DIRECTIONS, FEATURES
 from core.world import World, load_world
+from server.jobs import JobRunner, restore_promoted_detectors
 from server.live import LiveSession, LiveState
-from server.routes import grids, health, robot
+from server.routes import grids, health, jobs, models, robot
 from server.settings import Settings
 from storage.db import (
     DatabaseUnavailable,
@@ -125,8 +126,11 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     app.state.engine, app.state.sessions, app.state.map_id = engine, sessions, map_id
     app.state.save_grid = partial(save_grid, sessions, map_id)
     live = app.state.live = LiveSession(world, seed=settings.seed, rate_hz=settings.rate_hz)
+    runner = app.state.jobs = JobRunner(sessions)
     scene = None
     try:
+        restore_promoted_detectors(app, sessions)
+        runner.start()
         if settings.start_sim:
             live.start()
         if settings.viser:
@@ -144,6 +148,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
         if scene is not None:
             scene.stop()
         live.stop()
+        runner.stop()
         engine.dispose()
 
 
@@ -162,6 +167,8 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(health.router)
     app.include_router(robot.router)
     app.include_router(grids.router)
+    app.include_router(jobs.router)
+    app.include_router(models.router)
     if settings.viser:
         _, make_viser_router = _load_scene()
         app.include_router(make_viser_router(lambda: _scene_port(app)))

@@ -233,3 +233,122 @@ class LabelCountsOut(BaseModel):
     by_direction: dict[str, dict[str, int]]
     labelled_grids: int
     total_grids: int
+
+
+# ---------------------------------------------------------------- training jobs
+
+JobKind = Literal["features", "trashcan"]
+"""One of :data:`storage.models.TRAINING_KINDS`."""
+
+JobStatus = Literal["queued", "running", "completed", "failed", "cancelled"]
+"""One of :data:`storage.models.RUN_STATUSES`."""
+
+
+class JobConfigIn(BaseModel):
+    """Fields of :class:`core.learn.TrainConfig` to override; unset ones take the job's defaults
+    (features: ``shared_quadrant``; trash can: ``trashcan`` with 16 hidden units; both hold
+    out ``val_fraction = 0.2`` for validation)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    model: Literal["shared_quadrant", "whole_grid", "trashcan", "single_output"] | None = None
+    optimizer: Literal["quickprop", "adam", "rprop"] | None = None
+    lr: float | None = Field(default=None, gt=0.0, description="learning rate / step size")
+    epochs: int | None = Field(default=None, ge=1, le=100_000)
+    hidden: int | None = Field(default=None, ge=1, le=1024, description="hidden units")
+    patience: int | None = Field(default=None, ge=0, description="0 = never stop early")
+    seed: int | None = Field(default=None, ge=0, le=MAX_SEED)
+    batch_size: int | None = Field(default=None, ge=1, description="null = full batch")
+    weight_decay: float | None = Field(default=None, ge=0.0)
+    val_fraction: float | None = Field(default=None, ge=0.0, lt=1.0)
+    target_total_error: float | None = Field(default=None, gt=0.0)
+    quickprop_mu: float | None = Field(default=None, gt=0.0)
+    restore_best: bool | None = None
+
+
+class JobCreate(BaseModel):
+    """``POST /api/jobs``: train a detector on stored, labelled examples."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    kind: JobKind
+    config: JobConfigIn | None = None
+    example_ids: list[int] | None = Field(
+        default=None, description="grid (features) or camera (trashcan) example ids; null = all"
+    )
+
+
+class EpochOut(BaseModel):
+    """One epoch's measures (fractions in [0, 1]; losses in nats per output)."""
+
+    model_config = ConfigDict(from_attributes=True)
+
+    epoch: int
+    train_loss: float
+    train_total_error: float = Field(description="sum of squared output errors (the paper's)")
+    train_accuracy: float
+    val_loss: float | None
+    val_accuracy: float | None
+
+
+class JobOut(BaseModel):
+    """A training run, without its per-epoch metrics."""
+
+    id: int
+    kind: JobKind
+    status: JobStatus
+    config: dict[str, object] = Field(description="the full TrainConfig the run uses")
+    n_examples: int
+    dataset_digest: str | None
+    created_at: datetime
+    started_at: datetime | None
+    finished_at: datetime | None
+    error: str | None
+    stop_reason: str | None = Field(description="completed, early_stopped, target_reached, ...")
+    epochs_run: int
+    best_val_accuracy: float | None
+    checkpoint_nbytes: int | None
+    model_id: int | None = Field(description="the model a completed run produced")
+
+
+class JobDetailOut(JobOut):
+    """A training run with its example ids and per-epoch metrics."""
+
+    example_ids: list[int]
+    epochs: list[EpochOut]
+
+
+class JobPage(BaseModel):
+    """One page of training runs, newest first."""
+
+    items: list[JobOut]
+    total: int
+    offset: int
+    limit: int = Field(le=MAX_PAGE)
+
+
+class ModelOut(BaseModel):
+    """A trained detector."""
+
+    id: int
+    run_id: int
+    kind: JobKind
+    created_at: datetime
+    promoted: bool
+    promoted_at: datetime | None
+    live: bool = Field(description="the server is running this model now")
+    val_accuracy: float | None
+    confusion: list[object] | None = Field(
+        description="features: 4 x 4 counts [percept][true] in confusion_order; "
+        "trashcan: one 2 x 2 [predicted][true] per output in confusion_order"
+    )
+    confusion_order: list[str]
+
+
+class ModelPage(BaseModel):
+    """One page of trained models, newest first."""
+
+    items: list[ModelOut]
+    total: int
+    offset: int
+    limit: int = Field(le=MAX_PAGE)

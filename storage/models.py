@@ -8,6 +8,7 @@ Blob layouts are documented in :mod:`storage.blobs`.
 
 from __future__ import annotations
 
+import json
 from datetime import UTC, datetime
 from typing import Any
 
@@ -240,3 +241,124 @@ class CameraExample(Base):
 
     def __repr__(self) -> str:
         return f"CameraExample(id={self.id!r}, map_id={self.map_id!r}, labeller={self.labeller!r})"
+
+
+# ---------------------------------------------------------------- training jobs
+
+TRAINING_KINDS: tuple[str, ...] = ("features", "trashcan")
+"""What a training run learns: the grid feature detector or the trash-can detector."""
+
+RUN_STATUSES: tuple[str, ...] = ("queued", "running", "completed", "failed", "cancelled")
+"""A training run's life: queued -> running -> completed | failed | cancelled."""
+
+FINISHED_STATUSES: tuple[str, ...] = ("completed", "failed", "cancelled")
+"""The statuses a run never leaves."""
+
+
+class TrainingRun(Base):
+    """One training job: its config, the examples it used, how it went and its checkpoint.
+
+    ``config_json`` is the :class:`core.learn.TrainConfig` as a JSON object (what the job
+    asked for, defaults filled in); ``example_ids_json`` the JSON list of the grid or camera
+    example ids it trained and validated on, in order. ``checkpoint`` holds the bytes of
+    :meth:`core.learn.Trainer.save_checkpoint` (a few hundred KiB at most), so a restarted
+    server still has every trained net. ``stop_reason`` is the trainer's
+    :class:`core.learn.TrainStatus` (``early_stopped``, ``target_reached``, ...).
+    """
+
+    __tablename__ = "training_runs"
+    __table_args__ = (
+        CheckConstraint(_one_of("kind", TRAINING_KINDS), name="kind"),
+        CheckConstraint(_one_of("status", RUN_STATUSES), name="status"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    kind: Mapped[str] = mapped_column(String(16))
+    status: Mapped[str] = mapped_column(String(16), index=True)
+    config_json: Mapped[str] = mapped_column(Text)
+    example_ids_json: Mapped[str] = mapped_column(Text)
+    dataset_digest: Mapped[str | None] = mapped_column(String(64))
+    """Hex SHA-256 of the training and validation arrays (:func:`core.learn.dataset_digest`)."""
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utc_now)
+    started_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    finished_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    error: Mapped[str | None] = mapped_column(Text)
+    stop_reason: Mapped[str | None] = mapped_column(String(32))
+    epochs_run: Mapped[int] = mapped_column(Integer, default=0)
+    best_val_accuracy: Mapped[float | None] = mapped_column(Float)
+    """Fraction in [0, 1] on the held-out validation split; None without one."""
+    checkpoint: Mapped[bytes | None] = mapped_column(LargeBinary, deferred=True)
+    """Loaded on first access only, so that listing runs does not read every checkpoint."""
+    checkpoint_nbytes: Mapped[int | None] = mapped_column(Integer)
+
+    epochs: Mapped[list[TrainingEpoch]] = relationship(
+        back_populates="run", order_by="TrainingEpoch.epoch", cascade="all, delete-orphan"
+    )
+    model: Mapped[TrainedModel | None] = relationship(viewonly=True)
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """The training config as a dict."""
+        return json.loads(self.config_json)
+
+    @property
+    def example_ids(self) -> list[int]:
+        """The example ids the run used, in order."""
+        return json.loads(self.example_ids_json)
+
+    def __repr__(self) -> str:
+        return f"TrainingRun(id={self.id!r}, kind={self.kind!r}, status={self.status!r})"
+
+
+class TrainingEpoch(Base):
+    """The measures of one epoch of a run (see :class:`core.learn.EpochMetrics`).
+
+    Losses are mean nats per output; ``train_total_error`` is the paper's sum of squared
+    output errors; accuracies are fractions in [0, 1]; ``val_*`` are None without a
+    validation split.
+    """
+
+    __tablename__ = "training_epochs"
+
+    run_id: Mapped[int] = mapped_column(ForeignKey("training_runs.id"), primary_key=True)
+    epoch: Mapped[int] = mapped_column(Integer, primary_key=True)
+    train_loss: Mapped[float] = mapped_column(Float)
+    train_total_error: Mapped[float] = mapped_column(Float)
+    train_accuracy: Mapped[float] = mapped_column(Float)
+    val_loss: Mapped[float | None] = mapped_column(Float)
+    val_accuracy: Mapped[float | None] = mapped_column(Float)
+
+    run: Mapped[TrainingRun] = relationship(back_populates="epochs")
+
+
+class TrainedModel(Base):
+    """A detector a completed run produced; its weights are the run's checkpoint.
+
+    ``confusion_json`` (features) is the 4 x 4 count matrix ``[percept][true feature]`` in
+    :data:`core.labels.FEATURES` order over the validation split's (grid, direction)
+    patterns -- the navigator's observation model; for the trash can it is six 2 x 2
+    matrices ``[predicted][true]`` (0 = off, 1 = on), one per output. At most one model
+    per kind is ``promoted`` (the live detector).
+    """
+
+    __tablename__ = "models"
+    __table_args__ = (CheckConstraint(_one_of("kind", TRAINING_KINDS), name="kind"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    run_id: Mapped[int] = mapped_column(ForeignKey("training_runs.id"), unique=True)
+    kind: Mapped[str] = mapped_column(String(16))
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utc_now)
+    promoted: Mapped[bool] = mapped_column(default=False)
+    promoted_at: Mapped[datetime | None] = mapped_column(UTCDateTime())
+    val_accuracy: Mapped[float | None] = mapped_column(Float)
+    confusion_json: Mapped[str | None] = mapped_column(Text)
+
+    run: Mapped[TrainingRun] = relationship()
+
+    @property
+    def confusion(self) -> list[Any] | None:
+        """The confusion matrix (see the class docstring), or None."""
+        return None if self.confusion_json is None else json.loads(self.confusion_json)
+
+    def __repr__(self) -> str:
+        return f"TrainedModel(id={self.id!r}, kind={self.kind!r}, promoted={self.promoted!r})"

@@ -10,7 +10,14 @@ from storage.db import make_engine
 from storage.migrate import current_revision, downgrade, head_revision, upgrade
 from storage.models import Base
 
-TABLES = {"maps", "grid_examples", "camera_examples"}
+TABLES = {
+    "maps",
+    "grid_examples",
+    "camera_examples",
+    "training_runs",
+    "training_epochs",
+    "models",
+}
 
 
 def _schema_diff(engine: Engine) -> list[object]:
@@ -48,5 +55,5 @@ def test_downgrade_to_base_drops_every_table(engine: Engine) -> None:
     assert _schema_diff(engine) == []
 
 
-def test_head_revision_is_the_initial_one() -> None:
-    assert head_revision() == "0001"
+def test_head_revision_is_the_latest_migration() -> None:
+    assert head_revision() == "0002"

@@ -69,6 +69,8 @@ SONAR_ECHO = (39, 174, 96)
 SONAR_SPECULAR = (231, 76, 60)
 SONAR_MAX = (150, 150, 150)
 QUADRANT = (230, 126, 34)
+PREDICTION_AGREES = (39, 174, 96)  # the detector's feature is the oracle's
+PREDICTION_DISAGREES = (231, 76, 60)  # the detector says something else
 
 TRASH_CAN_COLOURS: dict[str, tuple[int, int, int]] = {
     "yellow": (241, 196, 15),

@@ -14,6 +14,8 @@ Node paths (all under ``/world``)::
                                  exact): free white, occupied near black, unknown not drawn
     /world/grid/quadrants        the grid's outline and the cross that halves it
     /world/grid/labels/<dir>     per direction: the oracle's feature (and the detector's)
+    /world/grid/agreement/<dir>  per direction, while a prediction is shown: a dot, green
+                                 where the detector agrees with the oracle, red where not
 
 Sonar colours: green an echo, red a specular reading (lost or too long), grey no
 echo within the maximum range.
@@ -53,6 +55,10 @@ ARC_SEGMENTS = 4
 """Line segments in the arc that closes each sonar cone at its reading."""
 LABEL_OFFSET = HALF_EXTENT - 0.35
 """Metres from the robot to each direction's label (inside the grid's edge)."""
+AGREEMENT_OFFSET = LABEL_OFFSET - 0.5
+"""Metres from the robot to each direction's agreement dot (just inside its label)."""
+DISAGREE_MARK = "\u2717"
+"""Put before the detector's feature in a label where it differs from the oracle's."""
 DIRECTION_ANGLES = np.arange(len(DIRECTIONS)) * (np.pi / 2)
 """Heading offset of each direction of DIRECTIONS: front 0, left pi/2, back pi, right -pi/2."""
 
@@ -149,6 +155,23 @@ class RobotView:
             )
             for direction, angle in zip(DIRECTIONS, DIRECTION_ANGLES, strict=True)
         }
+        self.agreement = {
+            direction: scene.add_icosphere(
+                f"/world/grid/agreement/{direction}",
+                radius=0.12,
+                color=frames.PREDICTION_AGREES,
+                subdivisions=2,
+                position=(
+                    float(AGREEMENT_OFFSET * np.cos(angle)),
+                    float(AGREEMENT_OFFSET * np.sin(angle)),
+                    GRID_Z + 0.1,
+                ),
+                visible=False,
+                cast_shadow=False,
+                receive_shadow=False,
+            )
+            for direction, angle in zip(DIRECTIONS, DIRECTION_ANGLES, strict=True)
+        }
 
     # ------------------------------------------------------------------ updates
 
@@ -182,14 +205,31 @@ class RobotView:
             )
         self._update_labels()
 
+    def disagreements(self) -> tuple[str, ...]:
+        """The directions where the shown prediction differs from the oracle's feature."""
+        if self._prediction is None:
+            return ()
+        return tuple(
+            direction
+            for k, direction in enumerate(DIRECTIONS)
+            if self._prediction[k][0] != self._oracle[k]
+        )
+
     def _update_labels(self) -> None:
         for k, direction in enumerate(DIRECTIONS):
             text = f"{direction}: {self._oracle[k]}"
-            if self._prediction is not None:
+            dot = self.agreement[direction]
+            if self._prediction is None:
+                dot.visible = False
+            else:
                 feature, confidence = self._prediction[k]
-                text += f"  | net: {feature}"
+                agrees = feature == self._oracle[k]
+                text += "  | net: " if agrees else f"  | {DISAGREE_MARK} net: "
+                text += feature
                 if confidence is not None:
                     text += f" {confidence:.0%}"
+                dot.color = frames.PREDICTION_AGREES if agrees else frames.PREDICTION_DISAGREES
+                dot.visible = True
             self.direction_labels[direction].text = text
 
     def _update_trails(self, state: LiveState) -> None:

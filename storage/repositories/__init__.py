@@ -22,6 +22,25 @@ from storage.repositories.grids import (
     load_grid_dataset,
     set_grid_labels,
 )
+from storage.repositories.jobs import (
+    add_trained_model,
+    add_training_epoch,
+    add_training_run,
+    cancel_queued_run,
+    claim_next_training_run,
+    claim_training_run,
+    finish_training_run,
+    get_trained_model,
+    get_training_run,
+    labelled_example_ids,
+    list_trained_models,
+    list_training_epochs,
+    list_training_runs,
+    load_camera_dataset,
+    promote_model,
+    promoted_model,
+    runs_with_status,
+)
 from storage.repositories.maps import get_or_create_map, map_digest
 
 __all__ = [
@@ -43,4 +62,22 @@ __all__ = [
     "map_digest",
     "set_camera_labels",
     "set_grid_labels",
+    # training jobs
+    "add_trained_model",
+    "add_training_epoch",
+    "add_training_run",
+    "cancel_queued_run",
+    "claim_next_training_run",
+    "claim_training_run",
+    "finish_training_run",
+    "get_trained_model",
+    "get_training_run",
+    "labelled_example_ids",
+    "list_trained_models",
+    "list_training_epochs",
+    "list_training_runs",
+    "load_camera_dataset",
+    "promote_model",
+    "promoted_model",
+    "runs_with_status",
 ]
