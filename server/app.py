@@ -26,6 +26,7 @@ from core.world import World, load_world
 from server.jobs import JobRunner, restore_promoted_detectors
 from server.live import LiveSession, LiveState
 from server.routes import grids, health, jobs, models, robot
+from server.scene_services import SceneServices
 from server.settings import Settings
 from storage.db import (
     DatabaseUnavailable,
@@ -135,9 +136,11 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
             live.start()
         if settings.viser:
             scene_class, _ = _load_scene()
+            services = SceneServices(app, sessions, runner)
             scene = scene_class(live, host="127.0.0.1", port=settings.viser_port,
                                 save_grid=app.state.save_grid,
-                                get_counts=partial(count_grid_labels, sessions))  # fmt: skip
+                                get_counts=partial(count_grid_labels, sessions),
+                                **services.scene_kwargs())  # fmt: skip
             scene.start()
             app.state.scene = scene
         log.info("pavlov is up: map %r (id %d), database %s", world.name, map_id,

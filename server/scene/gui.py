@@ -13,6 +13,7 @@ from __future__ import annotations
 import logging
 import threading
 from collections.abc import Callable, Mapping
+from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
@@ -34,6 +35,22 @@ SaveGrid = Callable[[LiveState, dict[str, str], str], int]
 GetCounts = Callable[[], Any]
 """Returns per direction the count of each feature (a dict, or an object with
 ``by_direction`` and ``labelled_grids`` like ``storage.repositories.grids.LabelCounts``)."""
+PredictGrid = Callable[[LiveState], "Prediction | None"]
+"""``predict(state)`` runs the live feature detector on a state's grid (None: none live)."""
+
+
+@dataclass(frozen=True)
+class Prediction:
+    """The feature detector's output for one grid.
+
+    Attributes:
+        labels, confidences: per direction the feature and its softmax probability.
+        model_id: the detector's model id, where known.
+    """
+
+    labels: dict[str, str]
+    confidences: dict[str, float]
+    model_id: int | None = None
 
 
 class TeacherPanel:
@@ -45,15 +62,20 @@ class TeacherPanel:
         live: LiveSession,
         save_grid: SaveGrid | None,
         get_counts: GetCounts | None = None,
+        predict: PredictGrid | None = None,
     ) -> None:
         self._live = live
         self._save_grid = save_grid
         self._get_counts = get_counts
+        self._predict = predict
         self._lock = threading.Lock()  # callbacks run concurrently on viser's pool
         self._captured: LiveState | None = None
         self._local_counts = {d: dict.fromkeys(FEATURES, 0) for d in DIRECTIONS}
         self._local_grids = 0
         self._last_synced: LiveState | None = None
+        # Set while sync() assigns inputs: viser runs their callbacks on the assigning
+        # thread, and those echoes must not queue commands from a stale frame.
+        self._syncing = threading.local()
         state = live.snapshot()
         gui = server.gui
         self.status = gui.add_markdown(_status_text(state))
@@ -129,12 +151,20 @@ class TeacherPanel:
 
     # ------------------------------------------------------------------ callbacks
 
+    def _from_sync(self) -> bool:
+        """Whether the current callback echoes :meth:`sync` setting an input (no command)."""
+        return bool(getattr(self._syncing, "active", False))
+
     def _submit_mode(self) -> None:
+        if self._from_sync():
+            return
         mode = "wander" if self.wander.value else "manual"
         # Only switch when it differs, so syncing the checkbox to the session is a no-op.
         self._live.submit(lambda s: s.set_mode(mode) if s.mode != mode else None)
 
     def _submit_rate(self) -> None:
+        if self._from_sync():
+            return
         rate = float(self.rate.value)
         self._live.submit(lambda s: s.set_rate(rate) if s.rate_hz != rate else None)
 
@@ -143,19 +173,55 @@ class TeacherPanel:
         self._live.submit(lambda s: s.reset(seed))
 
     def capture_grid(self) -> LiveState:
-        """Freeze the latest state as the grid to label; pre-fill the oracle's features."""
+        """Freeze the latest state as the grid to label and pre-fill the dropdowns.
+
+        With a live feature detector they show its prediction for the captured grid
+        (so the teacher only corrects it); without one, the oracle's features.
+        """
         state = self._live.snapshot()  # an immutable copy: reading it mutates nothing
         with self._lock:
             self._captured = state
-        for direction, feature in zip(DIRECTIONS, state.oracle, strict=True):
-            self.dropdowns[direction].value = FEATURES[int(feature)]
+        oracle = {d: FEATURES[int(k)] for d, k in zip(DIRECTIONS, state.oracle, strict=True)}
+        prediction = None
+        if self._predict is not None:
+            try:
+                prediction = self._predict(state)
+            except Exception:  # fall back to the oracle
+                log.exception("the detector failed on the captured grid")
+        if prediction is None:
+            source = "Dropdowns show the oracle's features."
+            hint = "Pre-filled with the oracle's feature"
+            prefill = oracle
+        else:
+            model = "" if prediction.model_id is None else f" (model #{prediction.model_id})"
+            source = f"Dropdowns are pre-filled by the detector{model}: correct any that are wrong."
+            hint = f"Pre-filled by the detector{model}"
+            prefill = {d: prediction.labels.get(d, "undefined") for d in DIRECTIONS}
+        for direction in DIRECTIONS:
+            dropdown = self.dropdowns[direction]
+            dropdown.value = prefill[direction]
+            detail = ""
+            if prediction is not None:
+                confidence = prediction.confidences.get(direction)
+                detail = "" if confidence is None else f" ({confidence:.0%} sure)"
+                detail += f"; the oracle says {oracle[direction]}"
+            dropdown.hint = f"{hint}{detail}; correct it if it is wrong"
         self.captured_image.image = frames.grid_picture(state.grid)
         self.captured_image.visible = True
         x, y, theta = (float(v) for v in state.true_pose)
-        self.captured_text.content = (
+        text = (
             f"**Captured** step {state.step} at ({x:.2f}, {y:.2f}) m, "
-            f"{np.degrees(theta):.0f}°. Dropdowns show the oracle's features."
+            f"{np.degrees(theta):.0f}°. {source}"
         )
+        if prediction is not None:
+            differ = [d for d in DIRECTIONS if prefill[d] != oracle[d]]
+            if differ:
+                text += (
+                    " The oracle differs at "
+                    + ", ".join(f"{d} ({oracle[d]})" for d in differ)
+                    + "."
+                )
+        self.captured_text.content = text
         self.saved.content = ""
         self.save.disabled = False
         return state
@@ -195,14 +261,26 @@ class TeacherPanel:
     def sync(self, state: LiveState) -> None:
         """Make the panel show ``state`` (the updater thread calls this per frame).
 
-        Inputs are only set when the session's value changed since the last frame,
-        so a teacher dragging the slider is not fought by a frame still in flight.
+        The rate and seed inputs are only set when the session's value changed since
+        the last frame, so a teacher dragging the slider is not fought by a frame still
+        in flight; the Wander checkbox follows the session's mode whenever they differ.
+        Assigning an input here never queues a command (its callback sees the echo).
         """
         previous = self._last_synced
         self._last_synced = state
         self.status.content = _status_text(state)
-        if previous is None or previous.mode != state.mode:
-            self.wander.value = state.mode == "wander"
+        self._syncing.active = True
+        try:
+            self._sync_inputs(previous, state)
+        finally:
+            self._syncing.active = False
+
+    def _sync_inputs(self, previous: LiveState | None, state: LiveState) -> None:
+        # The checkbox follows the session's mode whenever they differ (a click that
+        # the session undid before any frame showed it, e.g. driving by hand, too).
+        wander = state.mode == "wander"
+        if self.wander.value != wander:
+            self.wander.value = wander
         if previous is None or previous.paused != state.paused:
             self.pause.label = "Resume" if state.paused else "Pause"
             self.pause.icon = viser.Icon.PLAYER_PLAY if state.paused else viser.Icon.PLAYER_PAUSE

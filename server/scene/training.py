@@ -179,7 +179,7 @@ class TrainingPanel:
             status = self._job_status(job_id)
         except Exception as exc:
             log.exception("reading training job %s failed", job_id)
-            self.job_text.content = f"**Job #{job_id}:** status unavailable ({_message(exc)})"
+            self.job_text.content = f"**Job #{job_id}** status unavailable ({_message(exc)})"
             return
         self.show_status(job_id, status)
 
@@ -194,9 +194,7 @@ class TrainingPanel:
                 return
             self._job_finished = state in FINISHED
             self._model_id = model_id if state == "completed" else None
-        if epochs:
-            self.curve.data = curve_data(epochs)
-        text = f"**Job #{job_id}: {state}**"
+        text = f"**Job #{job_id} {state}**"
         if epochs:
             last = max(epochs, key=lambda e: int(e["epoch"]))
             text += f" · epoch {int(last['epoch'])}"
@@ -211,10 +209,12 @@ class TrainingPanel:
                 f"\n\nModel #{model_id} ready — promote it via "
                 f"`POST /api/models/{model_id}/promote`"
             )
-        self.job_text.content = text
         self.promote.visible = (
             state == "completed" and model_id is not None and self._promote is not None
         )
+        self.job_text.content = text
+        if epochs:  # last: a reader that sees the new curve sees the text too
+            self.curve.data = curve_data(epochs)
 
     def refresh_current_model(self) -> None:
         self.current_model.content = self._current_model_text()
