@@ -18,7 +18,7 @@ import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 
@@ -30,7 +30,21 @@ from core.world.model import World
 log = logging.getLogger(__name__)
 
 MODES = ("manual", "wander")
-"""How the robot is driven: by the teacher's commands or by the wander behaviour."""
+"""How the robot is driven: by the teacher's commands or by the wander behaviour.
+
+A :class:`Controller` installed with :meth:`LiveSession.set_controller` adds a mode
+of its own name (``navigate``, ``recycle``, ``teach``)."""
+
+
+class Controller(Protocol):
+    """A behaviour that drives the live robot one step at a time (on the sim thread).
+
+    ``act`` gets the session and the latest observation and returns ``(v, omega)``,
+    or None when it is done (the session then goes back to manual and stops).
+    """
+
+    def act(self, session: LiveSession, obs: dict[str, np.ndarray]) -> tuple[float, float] | None:
+        ...
 
 MAX_SPEED = 0.6
 """m/s: the largest forward speed a command may ask for (the robot's limit)."""
@@ -92,6 +106,7 @@ class LiveSession:
         self.grid = OccupancyGrid(self.sim.config.sonar)
         self.rate_hz = rate_hz
         self.mode = "manual"
+        self.controller: Controller | None = None
         self.paused = False
         self.velocity = (0.0, 0.0)
         self.seed = seed
@@ -103,6 +118,8 @@ class LiveSession:
         self._step_times: list[float] = []
         self._state: LiveState | None = None
         self.step_hooks: list[Callable[[LiveSession, dict], None]] = []
+        self.extras: dict[str, Any] = {}
+        """Read-only facts controllers publish with each snapshot (belief, target view...)."""
         self._reset(seed)
 
     # ------------------------------------------------------------ thread control
@@ -164,6 +181,7 @@ class LiveSession:
     def set_velocity(self, v: float, omega: float) -> None:
         """Drive by hand at ``(v m/s, omega rad/s)`` until told otherwise."""
         self.mode = "manual"
+        self.controller = None
         self.velocity = (float(v), float(omega))
         self._publish()
 
@@ -172,8 +190,17 @@ class LiveSession:
         if mode not in MODES:
             raise ValueError(f"mode must be one of {MODES}, got {mode!r}")
         self.mode = mode
+        self.controller = None
         if mode == "manual":
             self.velocity = (0.0, 0.0)
+        self._publish()
+
+    def set_controller(self, name: str, controller: Controller) -> None:
+        """Drive by ``controller`` from the next step on; the mode becomes ``name``."""
+        if name in MODES:
+            raise ValueError(f"a controller cannot take the built-in mode name {name!r}")
+        self.controller = controller
+        self.mode = name
         self._publish()
 
     def set_paused(self, paused: bool) -> None:
@@ -201,6 +228,8 @@ class LiveSession:
 
     def _reset(self, seed: int) -> None:
         self.seed = seed
+        self.controller = None
+        self.mode = "manual"
         obs, info = self.sim.reset(seed=seed)
         self.wanderer = Wanderer(np.random.default_rng([seed, 1]))
         self.grid.reset()
@@ -210,7 +239,15 @@ class LiveSession:
         self._publish()
 
     def _step(self) -> None:
-        action = self.wanderer.act(self._obs) if self.mode == "wander" else self.velocity
+        if self.controller is not None:
+            action = self.controller.act(self, self._obs)
+            if action is None:  # the behaviour is done
+                self.set_mode("manual")
+                action = self.velocity
+        elif self.mode == "wander":
+            action = self.wanderer.act(self._obs)
+        else:
+            action = self.velocity
         obs, _, _, _, info = self.sim.step(action)
         self.grid.move(obs["odometry_delta"])
         self.grid.integrate(obs["sonar"])
@@ -239,6 +276,7 @@ class LiveSession:
             rate_hz=self.rate_hz,
             velocity=self.velocity,
             achieved_hz=float(len(self._step_times)),
+            extras=dict(self.extras),
         )
         with self._lock:
             self._state = state
