@@ -29,6 +29,53 @@ class RayHits:
     u: np.ndarray
 
 
+def ray_segment_params(
+    rx: np.ndarray,
+    ry: np.ndarray,
+    dx: np.ndarray,
+    dy: np.ndarray,
+    ex: np.ndarray,
+    ey: np.ndarray,
+    max_range: float | np.ndarray = np.inf,
+) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Where rays meet segments, for every (ray, segment) pair at once (the core of casting).
+
+    A ray ``origin + t * d`` meets a segment ``a + u * e`` where ``r = a - origin``
+    satisfies ``t = (r x e) / (d x e)`` and ``u = (r x d) / (d x e)`` (Cramer's rule).
+    Every argument broadcasts against the others, so callers can share work: rays
+    that leave one origin pass ``rx, ry`` with a length-1 ray axis, and the
+    ``r x e`` numerator is then formed once per origin.
+
+    Args:
+        rx, ry: segment start minus ray origin, metres, broadcastable to ``(..., W)``.
+        dx, dy: ray unit directions, broadcastable to ``(..., 1)``.
+        ex, ey: segment edge vectors ``b - a``, metres, e.g. (W,) (or (W, 1) with
+            rays along the last axis).
+        max_range: hits farther than this are ignored (metres); a scalar, or an
+            array that broadcasts along the rays for a range per ray.
+
+    Returns:
+        t: ``(..., W)`` float64 metres along each ray to each segment, ``inf`` where
+            it misses (parallel, behind the origin, off the segment's ends, too far).
+        u_num, denom: ``(..., W)``; where ``t`` is finite the hit lies at
+            ``u = u_num / denom`` along the segment (``denom > 0`` there).
+    """
+    # Kept as numerators over a positive denominator so that the tests need no
+    # division (and no warnings); np.sign is 0 only where denom is 0, which the
+    # first test rejects anyway.
+    denom = dx * ey - dy * ex
+    sign = np.sign(denom)
+    t_num = (rx * ey - ry * ex) * sign
+    u_num = (rx * dy - ry * dx) * sign
+    denom = np.abs(denom)
+    valid = (denom > _EPS) & (t_num > 1e-9 * denom) & (u_num >= 0.0) & (u_num <= denom)
+    if isinstance(max_range, np.ndarray) or np.isfinite(max_range):
+        valid &= t_num <= max_range * denom
+    # inf / denom stays inf, also where denom is 0: no masked division needed.
+    t = np.where(valid, t_num, np.inf) / denom
+    return t, u_num, denom
+
+
 def cast_rays(
     origins: np.ndarray,
     directions: np.ndarray,
@@ -55,29 +102,23 @@ def cast_rays(
     if seg_a.shape[0] == 0:
         return RayHits(np.full(n_rays, np.inf), np.full(n_rays, -1, np.int64), np.zeros(n_rays))
     ex, ey = seg_b[:, 0] - seg_a[:, 0], seg_b[:, 1] - seg_a[:, 1]  # (W,)
-    dx, dy = directions[:, 0:1], directions[:, 1:2]  # (R, 1)
-    # Solve origin + t * d = a + u * e with Cramer's rule, kept as numerators over a
-    # positive denominator so that the tests need no division (and no warnings).
-    denom = dx * ey - dy * ex  # (R, W)
-    rx = seg_a[:, 0] - origins[:, 0:1]
-    ry = seg_a[:, 1] - origins[:, 1:2]
-    sign = np.where(denom < 0.0, -1.0, 1.0)
-    t_num = (rx * ey - ry * ex) * sign
-    u_num = (rx * dy - ry * dx) * sign
-    denom = np.abs(denom)
-    valid = (denom > _EPS) & (t_num > 1e-9 * denom) & (u_num >= 0.0) & (u_num <= denom)
-    if np.isfinite(max_range):
-        valid &= t_num <= max_range * denom
-    safe = np.where(valid, denom, 1.0)
-    t = np.where(valid, t_num / safe, np.inf)
+    t, u_num, denom = ray_segment_params(
+        seg_a[:, 0] - origins[:, 0:1],
+        seg_a[:, 1] - origins[:, 1:2],
+        directions[:, 0:1],
+        directions[:, 1:2],
+        ex,
+        ey,
+        max_range,
+    )  # (R, W)
     nearest = np.argmin(t, axis=1)
     rows = np.arange(n_rays)
     distance = t[rows, nearest]
-    hit = np.isfinite(distance)
+    hit = distance < np.inf
     return RayHits(
         distance=distance,
         segment=np.where(hit, nearest, -1).astype(np.int64),
-        u=np.where(hit, u_num[rows, nearest] / safe[rows, nearest], 0.0),
+        u=np.where(hit, u_num[rows, nearest], 0.0) / np.where(hit, denom[rows, nearest], 1.0),
     )
 
 

@@ -29,6 +29,7 @@ random draw of the run comes from it.
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -101,7 +102,7 @@ class PavlovSim:
     ) -> tuple[dict[str, np.ndarray], float, bool, bool, dict[str, Any]]:
         """Drive for one step of ``config.robot.dt`` seconds with ``(v, omega)``."""
         command = np.asarray(action, dtype=np.float64)
-        if command.shape != (2,) or not np.all(np.isfinite(command)):
+        if command.shape != (2,) or not (math.isfinite(command[0]) and math.isfinite(command[1])):
             raise ValueError(f"action must be two finite numbers (v, omega), got {action!r}")
         rng = self.rng if self.config.noise else None
         self.true_pose, bumpers, measured = self.drive.move(self.true_pose, command, rng)
@@ -131,10 +132,11 @@ class PavlovSim:
 
     def _observe(self, bumpers: np.ndarray, delta: np.ndarray) -> dict[str, np.ndarray]:
         rng = self.rng if self.config.noise else None
-        self.last_scan = self.sonar.scan(self.true_pose, rng)
+        # One call reads both rings (sonar draws first, then IR, as separate reads would).
+        self.last_scan, ir = self.sonar.scan_with_ir(self.true_pose, rng, self.ir)
         obs = {
             "sonar": self.last_scan.ranges,
-            "ir": self.ir.read(self.true_pose, rng),
+            "ir": ir,
             "bumpers": bumpers,
             "odometry": self.odometric_pose.copy(),
             "odometry_delta": np.asarray(delta, dtype=np.float64),

@@ -8,6 +8,7 @@ scale) and a random one, so the two separate over a run (the paper's Figure 10).
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
@@ -76,6 +77,13 @@ class Drive:
     config: RobotConfig
     odometry: OdometryConfig
 
+    def __post_init__(self) -> None:
+        seg = self.segments
+        lo, hi = np.minimum(seg.a, seg.b), np.maximum(seg.a, seg.b)
+        # Bounding boxes as one (S, 4) array: a segment can touch the robot only if
+        # lo <= target + reach and -hi <= -(target - reach) (see move).
+        self._box = np.concatenate([lo, -hi], axis=1)
+
     def move(
         self, pose: np.ndarray, command: np.ndarray, rng: np.random.Generator | None
     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -86,8 +94,9 @@ class Drive:
             ``(distance m, turn rad)`` the odometry saw.
         """
         cfg = self.config
-        v = float(np.clip(command[0], -cfg.max_speed, cfg.max_speed))
-        omega = float(np.clip(command[1], -cfg.max_turn_rate, cfg.max_turn_rate))
+        # Python min/max clip scalars exactly as np.clip does, without its overhead.
+        v = min(max(float(command[0]), -cfg.max_speed), cfg.max_speed)
+        omega = min(max(float(command[1]), -cfg.max_turn_rate), cfg.max_turn_rate)
         turn = omega * cfg.dt
         heading = pose[2] + turn / 2.0
         step = v * cfg.dt * np.array([np.cos(heading), np.sin(heading)])
@@ -95,14 +104,31 @@ class Drive:
         bumpers = np.zeros(cfg.bumper_count, dtype=bool)
         moved = abs(v) * cfg.dt
         if v != 0.0:
-            dist = point_segment_distance(target[None], self.segments.a, self.segments.b)[0]
-            nearest = int(np.argmin(dist))
-            if dist[nearest] < cfg.radius:
+            nearest = self._touching(target)
+            if nearest >= 0:
                 bumpers[self._bumper_sector(pose, nearest)] = True
                 target = pose[:2].copy()
                 moved = 0.0
-        new_pose = np.array([target[0], target[1], float(wrap_angle(pose[2] + turn))])
-        return new_pose, bumpers, self._measure(np.sign(v) * moved, turn, rng)
+        new_pose = np.array([target[0], target[1], _wrap(float(pose[2]) + turn)])
+        return new_pose, bumpers, self._measure(math.copysign(moved, v) if v else 0.0, turn, rng)
+
+    def _touching(self, centre: np.ndarray) -> int:
+        """Index of the nearest segment closer than the radius to ``centre``, or -1.
+
+        Only segments whose bounding box comes near are measured (usually none). The
+        margin keeps every segment whose computed distance is under the radius, so
+        the answer, ties included, is the one over all segments.
+        """
+        reach = self.config.radius + 0.05
+        x, y = float(centre[0]), float(centre[1])
+        close = (self._box <= np.array([x + reach, y + reach, reach - x, reach - y])).all(axis=1)
+        candidates = np.flatnonzero(close)
+        if candidates.size == 0:
+            return -1
+        seg = self.segments
+        dist = point_segment_distance(centre[None], seg.a[candidates], seg.b[candidates])[0]
+        best = int(np.argmin(dist))
+        return int(candidates[best]) if dist[best] < self.config.radius else -1
 
     def _bumper_sector(self, pose: np.ndarray, segment: int) -> int:
         a, b = self.segments.a[segment], self.segments.b[segment]
@@ -118,10 +144,17 @@ class Drive:
         measured_distance = distance * (1.0 + odo.distance_scale)
         measured_turn = turn * (1.0 + odo.turn_scale) + odo.drift_per_m * abs(distance)
         if rng is not None:
-            measured_distance += rng.normal(0.0, odo.distance_sd * np.sqrt(abs(distance)))
-            spread = odo.heading_sd * np.sqrt(abs(distance) + abs(turn))
-            measured_turn += rng.normal(0.0, spread)
+            # One draw of two normals gives the same numbers as two scalar draws.
+            spread = odo.heading_sd * math.sqrt(abs(distance) + abs(turn))
+            noise = rng.normal(0.0, (odo.distance_sd * math.sqrt(abs(distance)), spread))
+            measured_distance += noise[0]
+            measured_turn += noise[1]
         return np.array([measured_distance, measured_turn])
+
+
+def _wrap(angle: float) -> float:
+    """:func:`core.geometry.wrap_angle` for one Python float (Python's % matches numpy's)."""
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 def integrate_odometry(

@@ -36,15 +36,19 @@ class Wanderer:
         if self._backing > 0:
             self._backing -= 1
             return np.array([-0.15, self._spin])
-        front = near[[15, 0, 1]].min()
-        left = near[1:5].mean()
-        right = near[12:16].mean()
+        # Python floats for the few scalars: min is exact in any order, and each side's
+        # mean keeps numpy's own summation (np.add.reduce, then / 4, as .mean() does).
+        n = near.tolist()
+        front = min(n[15], n[0], n[1])
         if front < self.clearance:
+            left = np.add.reduce(near[1:5]) / 4
+            right = np.add.reduce(near[12:16]) / 4
             direction = 1.0 if left >= right else -1.0
             return np.array([0.0, direction * self.turn_rate])
         # Wander: a slowly varying random bias plus repulsion from the nearer side.
         self._bias = 0.9 * self._bias + 0.1 * self.rng.normal(0.0, 0.6)
-        side_near = near[[2, 3]].min() - near[[13, 14]].min()
-        omega = np.clip(self._bias + 0.6 * np.tanh(side_near), -self.turn_rate, self.turn_rate)
+        side_near = min(n[2], n[3]) - min(n[13], n[14])
+        omega = self._bias + 0.6 * np.tanh(side_near)
+        omega = min(max(omega, -self.turn_rate), self.turn_rate)
         speed = self.cruise_speed * min(1.0, (front - self.clearance * 0.5) / 1.5)
         return np.array([max(speed, 0.1), omega])
