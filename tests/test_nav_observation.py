@@ -13,6 +13,7 @@ from core.labels import FEATURE_INDEX
 from core.nav.observation import (
     TABLE1,
     ObservationModel,
+    StateObservationModel,
     decode_features,
     encode_features,
 )
@@ -92,3 +93,68 @@ def test_sample_follows_the_confusion_columns() -> None:
         np.testing.assert_allclose(freq, TABLE1[:, feature], atol=0.015)
     again = ObservationModel.from_table1().sample(truth, np.random.default_rng(7))
     np.testing.assert_array_equal(again, draws[0])
+
+
+def _random_confusion(rng: np.random.Generator) -> np.ndarray:
+    confusion = rng.random((4, 4)) + 0.01
+    return confusion / confusion.sum(axis=0)
+
+
+def test_state_model_with_one_offset_is_eq3() -> None:
+    rng = np.random.default_rng(3)
+    confusion = _random_confusion(rng)
+    expected = rng.integers(0, 4, size=(50, 4))
+    plain = ObservationModel(confusion)
+    state = StateObservationModel(confusion, expected[:, None, :])
+    for reduce in ("mean", "max"):
+        state = StateObservationModel(confusion, expected[:, None, :], reduce)
+        for _ in range(5):
+            o = rng.integers(0, 4, size=4)
+            np.testing.assert_allclose(
+                state.likelihood(o), plain.likelihood(o, expected), rtol=1e-12
+            )
+
+
+@settings(max_examples=30, deadline=None)
+@given(
+    seed=st.integers(0, 2**32 - 1),
+    n_states=st.integers(1, 12),
+    k=st.integers(1, 6),
+    looks=st.integers(1, 3),
+    reduce=st.sampled_from(["mean", "max"]),
+)
+def test_state_model_matches_brute_force_mixture(
+    seed: int, n_states: int, k: int, looks: int, reduce: str
+) -> None:
+    """sum_k (1/K) prod_j prod_i v[o_ji, F[s,k,i]] (or max over k), by loops."""
+    rng = np.random.default_rng(seed)
+    confusion = _random_confusion(rng)
+    features = rng.integers(0, 3, size=(n_states, k, 4))  # few values: duplicates
+    observations = rng.integers(0, 4, size=(looks, 4))
+    model = StateObservationModel(confusion, features, reduce)
+    brute = np.zeros(n_states)
+    for s in range(n_states):
+        terms = []
+        for kk in range(k):
+            p = 1.0
+            for o in observations:
+                for i in range(4):
+                    p *= confusion[o[i], features[s, kk, i]]
+            terms.append(p)
+        brute[s] = np.mean(terms) if reduce == "mean" else np.max(terms)
+    codes = [int(c) for c in encode_features(observations)]
+    np.testing.assert_allclose(model.joint_likelihood(codes), brute, rtol=1e-12)
+    if looks == 1:
+        np.testing.assert_allclose(model.likelihood(observations[0]), brute, rtol=1e-12)
+
+
+def test_state_model_sums_to_one_over_observations_and_validates() -> None:
+    rng = np.random.default_rng(5)
+    features = rng.integers(0, 4, size=(7, 5, 4))
+    model = StateObservationModel(TABLE1, features)
+    total = sum(model.likelihood_coded(code) for code in range(256))
+    np.testing.assert_allclose(total, 1.0, atol=1e-12)
+    with pytest.raises(ValueError):
+        StateObservationModel(TABLE1, features[:, :, :3])
+    with pytest.raises(ValueError):
+        StateObservationModel(TABLE1, features, reduce="median")

@@ -1,10 +1,24 @@
 """``pavlov experiment navigate``: the loop 3-4-5-6-1, three laps, POMDP vs dead reckoning.
 
-For each seed the robot starts at node 1 facing east (``world.starts["home"]``) and
-follows the route on its belief (``mode="pomdp"``), then on the odometric pose
-snapped to the nodes (``"odometry_only"``, the dead-reckoning baseline), then on the
-belief without observations (``"prediction_only"``). The action model is first
-estimated from simulator runs (:func:`core.nav.executor.estimate_action_model`).
+Calibration first, from simulator runs on seeds disjoint from the evaluation seeds
+(``--seed + 1000 ...``), the true pose used only to score them:
+
+1. the odometry's distance scale (:func:`core.nav.executor.estimate_odometry_scale`),
+   which the reactive layer then uses to drive one node per forward;
+2. the action model with that reactive layer (``estimate_action_model``);
+3. the observation model (:func:`core.nav.navigator.calibrate_observations`): the
+   pose spread at observation events (a sample of it softens the expected features,
+   ``StateObservationModel``) and the source's confusion ``[percept, true feature]``.
+
+``--observation-model`` picks the navigator's confusion ``v``: ``table1`` (the paper),
+``measured`` (step 3), or ``detector-confusion`` (a trained detector's held-out
+confusion read from ``--confusion``, a ``docs/results/features/results.json``).
+
+Then, for each seed, the robot starts at node 1 facing east and follows the route on
+its belief (``pomdp``), on the odometric pose snapped to the nodes
+(``odometry_only``, dead reckoning), on the belief without observations
+(``prediction_only``) and with observations but the node-exact expected features
+(``pomdp_node_features``, the ablation of the pose spread).
 
 Writes ``results.json``, ``traces.png`` (true and odometric paths, like the paper's
 Figure 10), ``entropy.png`` (belief entropy at each observation event) and
@@ -22,13 +36,45 @@ from pathlib import Path
 
 import numpy as np
 
-from core.nav.executor import estimate_action_model
-from core.nav.navigator import Navigator, RouteResult, loop_route
-from core.nav.topology import TopologicalModel
+from core.labels import FEATURES
+from core.nav.executor import ExecutorConfig, estimate_action_model, estimate_odometry_scale
+from core.nav.map_model import world_model
+from core.nav.navigator import (
+    OBSERVATION_FLOOR,
+    Navigator,
+    RouteResult,
+    calibrate_observations,
+    default_observation_model,
+    loop_route,
+)
+from core.nav.observation import TABLE1, ObservationModel
 from core.world import load_world
 from core.world.model import World
 
-MODES = ("pomdp", "odometry_only", "prediction_only")
+MODES = ("pomdp", "odometry_only", "prediction_only", "pomdp_node_features")
+OBSERVATION_MODELS = ("table1", "measured", "detector-confusion")
+DEFAULT_CONFUSION = "docs/results/features/results.json"
+SPREAD_SAMPLES = 24
+"""Pose offsets (of the measured events) that soften the expected features."""
+
+
+def read_confusion(path: str | Path) -> np.ndarray:
+    """``(4, 4)`` ``[percept, true feature]`` from a features ``results.json``.
+
+    Prefers ``confusion_counts`` (so ``from_confusion`` smooths by counts), else
+    ``confusion``; ``confusion_order`` must be ``core.labels.FEATURES``.
+    """
+    data = json.loads(Path(path).read_text())
+    order = data.get("confusion_order", list(FEATURES))
+    if list(order) != list(FEATURES):
+        raise ValueError(f"{path}: confusion_order {order} is not {list(FEATURES)}")
+    matrix = data.get("confusion_counts", data.get("confusion"))
+    if matrix is None:
+        raise ValueError(f"{path}: no 'confusion_counts' or 'confusion'")
+    arr = np.asarray(matrix, dtype=np.float64)
+    if arr.shape != (4, 4):
+        raise ValueError(f"{path}: confusion must be 4 x 4, got {arr.shape}")
+    return arr
 
 
 def _summary(results: list[RouteResult]) -> dict:
@@ -95,18 +141,42 @@ def _plot(world: World, runs: dict[str, RouteResult], out: Path) -> None:
 
 def _report(results: dict, out: Path) -> None:
     lines = ["# Navigation: loop 3-4-5-6-1, three laps", ""]
-    lines.append(f"Seeds: {results['seeds']}, observations: {results['observations']}.")
-    lines.append(f"Estimated action model: {results['action_model']}")
+    lines.append(
+        f"Seeds: {results['seeds']}, laps: {results['laps']}, observations: "
+        f"{results['observations']}, observation model: {results['observation_model']}."
+    )
     lines.append("")
     lines.append("| mode | success_rate | localization_accuracy | mean_entropy (bits) |")
     lines.append("|---|---|---|---|")
     for mode in MODES:
+        if mode not in results:
+            continue
         r = results[mode]
         lines.append(
             f"| {mode} | {r['success_rate']:.2f} | {r['localization_accuracy']:.3f} "
             f"| {r['mean_entropy']:.2f} |"
         )
-    lines += ["", "![traces](traces.png)", "", "![entropy](entropy.png)", ""]
+    calibration = results.get("observation_calibration", {})
+    lines += [
+        "",
+        "Calibration (simulator runs on seeds disjoint from the evaluation seeds):",
+        "",
+        f"- odometry scale: {results.get('odometry_scale', 1.0):.4f} odometric m per true m",
+        f"- action model: {results['action_model']}",
+        f"- observation events measured: {calibration.get('events')}, |offset| p90 "
+        f"{calibration.get('offset_abs_p90')}",
+        f"- source confusion [percept, true feature at the pose]: "
+        f"{calibration.get('confusion_counts')}",
+        f"- pose-spread mismatch [feature at the pose, feature at the exact node]: "
+        f"{calibration.get('mismatch_counts')}",
+        f"- navigator confusion used (floor {results.get('observation_floor')}): "
+        f"{np.round(results.get('confusion_used', []), 3).tolist()}",
+        "",
+        "![traces](traces.png)",
+        "",
+        "![entropy](entropy.png)",
+        "",
+    ]
     (out / "report.md").write_text("\n".join(lines))
 
 
@@ -118,6 +188,10 @@ def main(argv: list[str]) -> int:
         "--observations", choices=("oracle", "table1", "detector"), default="oracle"
     )
     parser.add_argument("--detector", default=None, help="feature-detector checkpoint")
+    parser.add_argument("--observation-model", choices=OBSERVATION_MODELS, default="table1")
+    parser.add_argument(
+        "--confusion", default=DEFAULT_CONFUSION, help="results.json for detector-confusion"
+    )
     parser.add_argument("--out", required=True)
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--laps", type=int, default=3)
@@ -129,9 +203,42 @@ def main(argv: list[str]) -> int:
     out.mkdir(parents=True, exist_ok=True)
 
     start = time.perf_counter()
-    noise = estimate_action_model(world, args.seed, trials)
-    print(f"action model ({trials} forwards): {noise}", file=sys.stderr)
-    model = TopologicalModel.from_world(world, noise)
+    try:
+        use_file = args.observation_model == "detector-confusion"
+        confusion_file = read_confusion(args.confusion) if use_file else None
+        scale = estimate_odometry_scale(world, args.seed + 1000, trials // 2)
+        config = ExecutorConfig(odometry_scale=scale)
+        noise = estimate_action_model(world, args.seed + 2000, trials, config)
+        print(
+            f"odometry scale {scale:.4f}; action model ({trials} forwards): {noise}",
+            file=sys.stderr,
+        )
+        plain = world_model(world, noise)
+        calibration = calibrate_observations(
+            world,
+            plain,
+            args.observations,
+            args.seed + 3000,
+            trials,
+            config=config,
+            detector_path=args.detector,
+        )
+    except (OSError, ValueError) as error:
+        print(f"error: {error}", file=sys.stderr)
+        return 2
+    rng = np.random.default_rng(args.seed + 4000)
+    events = calibration.offsets
+    pick = rng.choice(len(events), min(SPREAD_SAMPLES - 1, len(events)), replace=False)
+    spread = np.vstack([np.zeros((1, 3)), events[pick]])
+    model = world_model(world, noise, spread)
+    confusion = {
+        "table1": TABLE1,
+        "measured": calibration.confusion_counts,
+        "detector-confusion": confusion_file,
+    }[args.observation_model]
+    soft = default_observation_model(model, confusion)
+    node_only = ObservationModel.from_confusion(confusion, floor=OBSERVATION_FLOOR)
+    print(f"calibrated ({time.perf_counter() - start:.0f}s)", file=sys.stderr)
     route = loop_route(world, laps=laps)
     runs: dict[str, list[RouteResult]] = {mode: [] for mode in MODES}
     for k in range(seeds):
@@ -141,12 +248,14 @@ def main(argv: list[str]) -> int:
                 navigator = Navigator(
                     world,
                     model,
-                    mode=mode,
+                    mode="pomdp" if mode == "pomdp_node_features" else mode,
                     observations=args.observations,
                     seed=seed,
                     detector_path=args.detector,
+                    observation_model=node_only if mode == "pomdp_node_features" else soft,
+                    executor_config=config,
                 )
-            except ValueError as error:
+            except (OSError, ValueError) as error:
                 print(f"error: {error}", file=sys.stderr)
                 return 2
             result = navigator.run_route(route, max_actions=220 * laps)
@@ -160,8 +269,17 @@ def main(argv: list[str]) -> int:
         "seeds": seeds,
         "laps": laps,
         "observations": args.observations,
+        "observation_model": args.observation_model,
+        "confusion_used": ObservationModel.from_confusion(
+            confusion, floor=OBSERVATION_FLOOR
+        ).confusion.tolist(),
+        "confusion_source": args.confusion if use_file else None,
+        "observation_floor": OBSERVATION_FLOOR,
+        "odometry_scale": scale,
         "action_model": {k: float(v) for k, v in asdict(noise).items()},
         "action_model_trials": trials,
+        "observation_calibration": calibration.as_dict(),
+        "pose_spread_samples": spread.round(4).tolist(),
         **{mode: _summary(runs[mode]) for mode in MODES},
     }
     results.update(
@@ -170,7 +288,7 @@ def main(argv: list[str]) -> int:
     (out / "results.json").write_text(json.dumps(results, indent=2))
     _plot(world, {mode: runs[mode][0] for mode in MODES}, out)
     _report(results, out)
-    print(f"wrote {out / 'results.json'}", file=sys.stderr)
+    print(f"wrote {out / 'results.json'} ({time.perf_counter() - start:.0f}s)", file=sys.stderr)
     return 0
 
 

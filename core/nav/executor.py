@@ -12,10 +12,16 @@ whenever both readings of a side sonar pair see a straight wall, the wall's angl
 relative to the robot corrects ``axis_odo``: odometric heading drift (about 0.6
 degrees a metre by default) then never turns into a real heading error.
 
-* ``forward``: drive ``step_m`` (1 m, one node) of odometric distance along the
-  axis, centring between corridor walls (IR, else sonar, at +-90 degrees) or
-  keeping ``half_width_m`` from a single wall; stop early when something is nearer
-  than ``stop_m`` ahead (the action is then an undershoot) or on a bump.
+* ``forward``: drive ``step_m`` (1 m, one node) along the axis -- ``step_m *
+  odometry_scale`` of odometric distance, where ``odometry_scale`` (odometric metres
+  per true metre) is calibrated once from simulator runs
+  (:func:`estimate_odometry_scale`), like a real robot's wheel calibration --
+  centring between corridor walls (IR, else sonar, at +-90 degrees) or keeping
+  ``half_width_m`` from a single wall; stop early when something is nearer than
+  ``stop_m`` ahead (the action is then an undershoot) or on a bump. A wall ahead
+  (or behind) one step from the next (or current) node re-anchors the along-track
+  position; then the robot turns on the spot back onto the axis, so that the
+  observation event happens at the node, facing along the compass heading.
 * ``turn_left`` / ``turn_right`` / ``turn_around``: rotate on the spot until the
   odometric heading is ``axis_odo`` + 90 / -90 / 180 degrees, and make that the axis.
 
@@ -62,10 +68,16 @@ class ExecutorConfig:
     max_correction: float = 0.35  # rad
     heading_gain: float = 2.5  # rad/s per rad of heading error
     axis_gain: float = 0.03  # low-pass weight of one wall-angle measurement
-    wall_anchor_m: float = 3.9  # nearer walls ahead/behind anchor a step; sonar 0 meets
-    # the side walls of a 2 m corridor at about 4.6 m, which must never look like one
+    wall_anchor_m: float = 2.45  # nearer walls ahead/behind anchor a step. Only walls one
+    # step from a node: the edge rays of sonar 0's 25-degree cone meet the side walls
+    # of a 2 m corridor at 3-4.6 m (nearer when off centre) and door jambs echo from
+    # 3-4 m, so anchoring on 2-3 step walls (the old 3.9 m) made 1.35 m "steps" in
+    # long corridors and left the belief one node behind the robot.
     anchor_tolerance: float = 0.45  # in steps: how far off-lattice a wall may look
     turn_tolerance: float = np.deg2rad(1.0)
+    align_tolerance: float = np.deg2rad(2.0)  # heading error left after a forward
+    odometry_scale: float = 1.0  # odometric metres per true metre (calibrate it)
+    arrive_m: float = 0.003  # a forward ends when this little odometric distance is left
     max_steps: int = 120  # per action
 
 
@@ -246,14 +258,15 @@ class ActionExecutor:
             result.blocked = True
             return self._finish(result, info)
         target = self._forward_target()
-        distance = cfg.step_m + self._back_wall_correction()
+        distance = (cfg.step_m + self._back_wall_correction()) * cfg.odometry_scale
+        limit = (cfg.step_m + 0.4) * cfg.odometry_scale
         travelled = 0.0
         while result.steps < cfg.max_steps:
             if target is not None:
-                remaining = min(self._front_wall_distance() - target, cfg.step_m + 0.4 - travelled)
+                remaining = min(self._front_wall_distance() - target, limit - travelled)
             else:
                 remaining = distance - travelled
-            if remaining < 0.01:
+            if remaining < cfg.arrive_m:
                 break
             self._update_axis()
             offset = self._lateral_offset()
@@ -273,7 +286,26 @@ class ActionExecutor:
             travelled += float(np.hypot(*self.obs["odometry_delta"][:2]))
         result.odometric_distance_m = travelled
         self.path_length_m += travelled
+        info = self._align(result, record) or info
         return self._finish(result, info)
+
+    def _align(self, result: ActionResult, record: bool) -> dict | None:
+        """Turn on the spot onto the travel axis (the centring loop leaves up to 20 degrees).
+
+        Observations are made at the end of the action; the expected features of the
+        map are those seen facing along a compass heading.
+        """
+        cfg = self.config
+        info = None
+        for _ in range(cfg.max_steps):
+            error = float(wrap_angle(self.axis_odo - float(self.obs["odometry"][2])))
+            if abs(error) < cfg.align_tolerance:
+                break
+            omega = float(np.clip(3.0 * error, -cfg.turn_rate, cfg.turn_rate))
+            if abs(omega) < 0.15:
+                omega = 0.15 * np.sign(error)
+            info = self._step((0.0, omega), result, record)
+        return info
 
     def _turn(self, offset: float, action: str, record: bool) -> ActionResult:
         cfg = self.config
@@ -304,13 +336,31 @@ def _achieved_steps(
 
 
 def forward_outcomes(
-    world: World, seed: int, n_trials: int, *, chain: int = 6
+    world: World,
+    seed: int,
+    n_trials: int,
+    *,
+    chain: int = 6,
+    config: ExecutorConfig | None = None,
+    distances: list[tuple[float, float]] | None = None,
+    on_event: Callable[[ActionExecutor, ActionResult], None] | None = None,
+    on_step: StepHook | None = None,
+    on_reset: Callable[[], None] | None = None,
 ) -> tuple[list[tuple[int, int]], int, int]:
     """Run forward chains and turns from random free states; count what really happened.
 
     Each episode starts at a random node and heading with room for ``chain`` forward
     steps, runs up to ``chain`` forwards (so along-track error accumulates as on a
     route), then one random turn. The true pose is used only to score the outcomes.
+
+    Args:
+        config: the reactive layer to measure (default ``ExecutorConfig()``).
+        distances: if given, ``(odometric, true along-track)`` metres of every
+            forward that was not blocked are appended (odometry calibration).
+        on_event: called after every action with the executor and its result
+            (observation-model calibration).
+        on_step: passed to the executor (called after every simulator step).
+        on_reset: called after every simulator reset (a new episode).
 
     Returns:
         ``(forward (intended, achieved) pairs, turns tried, turns that came out right)``.
@@ -322,38 +372,68 @@ def forward_outcomes(
     outcomes: list[tuple[int, int]] = []
     turns_tried = turns_ok = 0
     sim = PavlovSim(world)
+    units = np.array([[1, 0], [0, 1], [-1, 0], [0, -1]], dtype=np.float64)
     while len(outcomes) < n_trials:
         node, heading = (int(v) for v in free[rng.integers(len(free))])
         pose = (*model.nodes_xy[node], heading * np.pi / 2.0)
         obs, _ = sim.reset(seed=int(rng.integers(2**31)), options={"start": pose})
-        executor = ActionExecutor(sim, obs)
+        if on_reset is not None:
+            on_reset()
+        executor = ActionExecutor(sim, obs, config, on_step)
         for _ in range(chain):
             before = sim.true_pose.copy()
             if nb[nearest_node(model, before[:2]), heading] < 0:
                 break
             result = executor.execute("forward")
             outcomes.append((1, _achieved_steps(model, before, result.true_pose, heading)))
+            if distances is not None and not result.blocked:
+                along = float(np.dot(result.true_pose[:2] - before[:2], units[heading]))
+                distances.append((result.odometric_distance_m, along))
+            if on_event is not None:
+                on_event(executor, result)
         turn = ("turn_left", "turn_right", "turn_around")[int(rng.integers(3))]
         want = (heading + {"turn_left": 1, "turn_right": 3, "turn_around": 2}[turn]) % 4
         result = executor.execute(turn)
+        if on_event is not None:
+            on_event(executor, result)
         turns_tried += 1
         turns_ok += int(heading_index(result.true_pose[2]) == want)
     return outcomes[:n_trials], turns_tried, turns_ok
 
 
-def estimate_action_model(world: World, seed: int, n_trials: int) -> ActionNoise:
+def estimate_odometry_scale(
+    world: World, seed: int, n_trials: int, config: ExecutorConfig | None = None
+) -> float:
+    """Odometric metres per true metre along the travel axis, from simulator runs.
+
+    The calibration a real robot gets once (drive, measure with a tape): forward
+    chains as in :func:`forward_outcomes`, ratio of summed odometric to summed true
+    along-track distance. Only this calibration reads the true pose.
+    """
+    distances: list[tuple[float, float]] = []
+    forward_outcomes(world, seed, n_trials, config=config, distances=distances)
+    odo, true = np.asarray(distances, dtype=np.float64).reshape(-1, 2).sum(axis=0)
+    if not true > 0.0:
+        raise ValueError("no forward moved: cannot calibrate odometry")
+    return float(odo / true)
+
+
+def estimate_action_model(
+    world: World, seed: int, n_trials: int, config: ExecutorConfig | None = None
+) -> ActionNoise:
     """Action noise measured in the simulator (Laplace-smoothed frequencies).
 
     Args:
         world: the map.
         seed: seeds the episode starts and every simulator run.
         n_trials: number of forward actions to score.
+        config: the reactive layer the navigator will use (calibrated odometry).
 
     Returns:
         ``ActionNoise`` from :func:`core.nav.topology.estimate_action_noise`, with
         ``turn_success = (ok + 1) / (tried + 2)``.
     """
-    outcomes, tried, ok = forward_outcomes(world, seed, n_trials)
+    outcomes, tried, ok = forward_outcomes(world, seed, n_trials, config=config)
     return estimate_action_noise(outcomes, turn_success=(ok + 1.0) / (tried + 2.0))
 
 
@@ -362,5 +442,6 @@ __all__ = [
     "ActionResult",
     "ExecutorConfig",
     "estimate_action_model",
+    "estimate_odometry_scale",
     "forward_outcomes",
 ]

@@ -6,19 +6,34 @@ Each cycle of :meth:`Navigator.run_route` is one event of the discrete-event mod
 2. the belief is pushed through ``T_a`` (eq. 1) and weighted by ``O(o|s)`` of the
    four features observed now (eqs. 2-3) -- :func:`core.nav.belief.update_or_reset`;
 3. the planner votes over the belief for the next action (``planner.next_action``,
-   ``method="vote"``); a vote for "arrived" ends the current goal.
+   ``method="vote"``); a vote for "arrived" ends the current goal once at least
+   ``ARRIVAL_CONFIDENCE`` of the belief is on the goal node, else the robot stands
+   still and looks again (at most ``MAX_REOBSERVATIONS`` times). Looks from the same
+   pose are combined jointly (``StateObservationModel.joint_likelihood``) on the
+   belief from before the first of them: they share the robot's offset from the
+   node, so treating them as independent would over-count it.
 
-Observation sources (``observations``):
+The observation event is the end of an action: the executor ends a forward at the
+node (calibrated odometry, wall anchors) and turns back onto the axis first, so the
+features it sees are those of the node facing a compass heading, up to the measured
+pose spread.
 
-* ``"oracle"`` / ``"table1"``: the map oracle's true features at the *true* pose,
-  each passed through the paper's Table 1 confusion, sampled from the run's rng
-  (``ObservationModel.sample``) -- a simulated detector with the paper's error rates.
+Observation sources (``observations``), always evaluated at the robot's *true* pose
+at the event (what a detector on the robot would see there):
+
+* ``"oracle"``: the map oracle's features -- a perfect detector.
+* ``"table1"``: the oracle's features each passed through the paper's Table 1
+  confusion, sampled from the run's rng (``ObservationModel.sample``) -- a simulated
+  detector with the paper's error rates.
 * ``"detector"``: a trained feature net on the live occupancy grid, which the
   navigator keeps from sonar and odometry at every simulator step.
 
-The navigator's own model ``O`` is Table 1 (or the detector's measured confusion)
-mixed with a small floor (``ObservationModel.from_confusion``), so a percept that
-Table 1 calls impossible never zeroes the true state.
+The navigator's own model ``O`` (``observation_model``) is a confusion ``v`` --
+Table 1, one measured in the simulator (:func:`calibrate_observations`) or a trained
+detector's held-out confusion -- mixed with a small floor
+(``ObservationModel.from_confusion``) so that no percept zeroes the true state, and,
+when ``model.offset_features`` is set, mixed over the pose spread measured at real
+observation events (``StateObservationModel``).
 
 Baselines (``mode``): ``"odometry_only"`` ignores observations and takes its state
 from the odometric pose snapped to the nearest node and compass heading (dead
@@ -33,9 +48,9 @@ from typing import Any, Literal
 import numpy as np
 
 from core.nav.belief import entropy, most_likely, update_or_reset
-from core.nav.executor import ActionExecutor, ExecutorConfig
-from core.nav.map_model import true_state
-from core.nav.observation import TABLE1, ObservationModel
+from core.nav.executor import ActionExecutor, ActionResult, ExecutorConfig, forward_outcomes
+from core.nav.map_model import pose_offsets, true_state
+from core.nav.observation import TABLE1, ObservationModel, StateObservationModel
 from core.nav.planner import next_action, policy
 from core.nav.topology import TopologicalModel
 from core.perception.oracle import oracle_features
@@ -44,10 +59,9 @@ from core.world.model import World
 
 Mode = Literal["pomdp", "odometry_only", "prediction_only"]
 ObservationSource = Literal["oracle", "table1", "detector"]
-OBSERVATION_FLOOR = 0.1
-"""Floor mixed into Table 1 for the navigator: the robot observes between nodes and a few
-degrees off axis, so the features seen there often differ from the node's (tuned: 0.01
-gave 7/10 runs, 0.1 gave 8/10 on seeds 0-9)."""
+OBSERVATION_FLOOR = 0.01
+"""Floor mixed into the navigator's confusion (``ObservationModel.from_confusion``):
+Table 1's zeros (a wall never reported as a door) must not rule the true state out."""
 ARRIVAL_CONFIDENCE = 0.8
 """Belief mass on the goal node needed to declare arrival without looking again."""
 MAX_REOBSERVATIONS = 3
@@ -120,6 +134,13 @@ class FeatureSource:
         elif kind not in ("oracle", "table1"):
             raise ValueError(f"unknown observation source {kind!r}")
 
+    def reset(self) -> None:
+        """Forget the occupancy grid (a new simulator run)."""
+        if self.grid is not None:
+            from core.perception.grid import OccupancyGrid
+
+            self.grid = OccupancyGrid()
+
     def on_step(self, obs: dict[str, np.ndarray], _info: dict[str, Any]) -> None:
         if self.grid is not None:
             self.grid.move(obs["odometry_delta"])
@@ -131,8 +152,11 @@ class FeatureSource:
             from core.learn.predict import predict_features
 
             labels, _ = predict_features(self.detector, self.grid.logodds[None])
-            return labels[0]
-        return self.truth_model.sample(oracle_features(self.world, true_pose), self.rng)
+            return np.asarray(labels[0], dtype=np.int64)
+        truth = oracle_features(self.world, true_pose)
+        if self.kind == "oracle":
+            return truth
+        return self.truth_model.sample(truth, self.rng)
 
 
 class Navigator:
@@ -145,7 +169,8 @@ class Navigator:
         observations: the feature source.
         seed: the simulator's and the observation sampler's seed.
         detector_path: checkpoint for ``observations="detector"``.
-        observation_model: the navigator's ``O``; default Table 1 with a floor.
+        observation_model: the navigator's ``O``; default Table 1 with a floor, on
+            ``model.offset_features`` when the model has them.
     """
 
     def __init__(
@@ -157,7 +182,7 @@ class Navigator:
         observations: ObservationSource = "oracle",
         seed: int = 0,
         detector_path: str | None = None,
-        observation_model: ObservationModel | None = None,
+        observation_model: ObservationModel | StateObservationModel | None = None,
         executor_config: ExecutorConfig | None = None,
     ) -> None:
         if model.expected is None:
@@ -167,14 +192,17 @@ class Navigator:
         self.sim = PavlovSim(world)
         self.seed = seed
         self.features = FeatureSource(world, observations, self.rng, detector_path)
-        self.obs_model = observation_model or ObservationModel.from_confusion(
-            TABLE1, floor=OBSERVATION_FLOOR
-        )
-        self.expected_codes = self.obs_model.expected_codes(model.expected)
+        if observation_model is None:
+            observation_model = default_observation_model(model)
+        self.obs_model = observation_model
+        self.expected_codes = model.expected @ np.array([64, 16, 4, 1])
         self.executor_config = executor_config
         self.belief = np.zeros(model.n_states)
         # Likelihood of "forward was blocked at once": high where forward is undefined.
         self._blocked = np.where(model.defined("forward"), BLOCKED_WHERE_OPEN, 1.0)
+        # Looks made since the robot last moved, and the belief before them.
+        self._looks: list[int] = []
+        self._look_base: np.ndarray | None = None
 
     def _believed_state(self, odometry: np.ndarray) -> int:
         if self.mode == "odometry_only":
@@ -207,10 +235,12 @@ class Navigator:
                 this close to the goal node.
         """
         obs, info = self.sim.reset(seed=self.seed, options={"start": start})
+        self.features.reset()
         executor = ActionExecutor(self.sim, obs, self.executor_config, self.features.on_step)
         n = self.model.n_states
         self.belief = np.full(n, 0.01 / n)
         self.belief[true_state(self.model, obs["odometry"])] += 0.99
+        self._looks, self._look_base = [], None
         result = RouteResult(success=False, arrivals=[])
         policies = {g: policy(self.model, g) for g in set(route)}
         goal_index, action, reobserved = 0, None, 0
@@ -225,6 +255,8 @@ class Navigator:
                     action = None
                     self.belief, collapsed = update_or_reset(self.belief, None, self._blocked)
                     result.collapses += int(collapsed)
+                    if self._look_base is not None:
+                        self._look_base, _ = update_or_reset(self._look_base, None, self._blocked)
             true_pose = self.sim.true_pose.copy()
             observed = self._observe_and_update(action, true_pose, result)
             goal = route[goal_index]
@@ -275,15 +307,129 @@ class Navigator:
         if self.mode == "odometry_only":
             return None
         transition = None if action is None else self.model.transition(action)
-        likelihood = observed = None
-        if self.mode == "pomdp":
-            features = self.features.observe(true_pose)
-            observed = [int(f) for f in features]
-            code = int(features @ np.array([64, 16, 4, 1]))
-            likelihood = self.obs_model.likelihood_coded(code, self.expected_codes)
-        self.belief, collapsed = update_or_reset(self.belief, transition, likelihood)
+        if self.mode != "pomdp":
+            self.belief, collapsed = update_or_reset(self.belief, transition, None)
+            result.collapses += int(collapsed)
+            return None
+        features = self.features.observe(true_pose)
+        code = int(features @ np.array([64, 16, 4, 1]))
+        if action is None and self._look_base is not None:
+            # Standing still: another look from the same pose (eq. 2 on all looks).
+            self._looks.append(code)
+        else:
+            self._look_base, collapsed = update_or_reset(self.belief, transition, None)
+            result.collapses += int(collapsed)
+            self._looks = [code]
+        self.belief, collapsed = update_or_reset(
+            self._look_base, None, self._joint_likelihood(self._looks)
+        )
         result.collapses += int(collapsed)
-        return observed
+        return [int(f) for f in features]
+
+    def _joint_likelihood(self, codes: list[int]) -> np.ndarray:
+        if isinstance(self.obs_model, StateObservationModel):
+            return self.obs_model.joint_likelihood(codes)
+        likelihood = self.obs_model.likelihood_coded(codes[0], self.expected_codes)
+        for code in codes[1:]:
+            likelihood = likelihood * self.obs_model.likelihood_coded(code, self.expected_codes)
+        return likelihood
+
+
+def default_observation_model(
+    model: TopologicalModel,
+    confusion: np.ndarray | None = None,
+    floor: float = OBSERVATION_FLOOR,
+    reduce: str = "mean",
+) -> ObservationModel | StateObservationModel:
+    """The navigator's ``O``: ``confusion`` (default Table 1) with ``floor``, mixed over
+    the model's offset features when it has them, else on ``model.expected``."""
+    v = ObservationModel.from_confusion(TABLE1 if confusion is None else confusion, floor=floor)
+    if model.offset_features is not None:
+        return StateObservationModel(v.confusion, model.offset_features, reduce)
+    return v
+
+
+@dataclass
+class ObservationCalibration:
+    """What :func:`calibrate_observations` measured at observation events.
+
+    Attributes:
+        confusion_counts: ``(4, 4)`` ``[percept, true feature at the true pose]``.
+        offsets: ``(E, 3)`` ``(along, left, dtheta)`` of each event's true pose from
+            its true state (:func:`core.nav.map_model.pose_offsets`).
+        mismatch_counts: ``(4, 4)`` ``[feature at the true pose, feature expected at
+            the exact node of the true state]``: what the pose spread does.
+    """
+
+    confusion_counts: np.ndarray
+    offsets: np.ndarray
+    mismatch_counts: np.ndarray
+
+    def as_dict(self) -> dict[str, Any]:
+        return {
+            "confusion_counts": self.confusion_counts.astype(int).tolist(),
+            "mismatch_counts": self.mismatch_counts.astype(int).tolist(),
+            "events": int(len(self.offsets)),
+            "offset_abs_p90": {
+                name: float(np.percentile(np.abs(self.offsets[:, k]), 90))
+                for k, name in enumerate(("along_m", "left_m", "dtheta_rad"))
+            }
+            if len(self.offsets)
+            else {},
+        }
+
+
+def calibrate_observations(
+    world: World,
+    model: TopologicalModel,
+    kind: ObservationSource,
+    seed: int,
+    n_trials: int,
+    *,
+    config: ExecutorConfig | None = None,
+    detector_path: str | None = None,
+) -> ObservationCalibration:
+    """Measure the observation model in the simulator (like the action model).
+
+    Runs the action-model chains (:func:`core.nav.executor.forward_outcomes`); at the
+    end of every action -- an observation event -- records the source's percepts,
+    the oracle's features at the true pose and the true pose's offset from its
+    nearest state. The true pose is used only here, to score.
+
+    Args:
+        model: with ``expected`` (``TopologicalModel.from_world``).
+        kind: the observation source to calibrate.
+        n_trials: forward actions to run (each followed, every few, by a turn).
+    """
+    from core.perception.oracle import oracle_features
+
+    if model.expected is None:
+        raise ValueError("the model needs expected features: use TopologicalModel.from_world")
+    source = FeatureSource(world, kind, np.random.default_rng(seed + 7919), detector_path)
+    counts = np.zeros((4, 4))
+    mismatch = np.zeros((4, 4))
+    poses: list[np.ndarray] = []
+
+    def on_event(_executor: ActionExecutor, result: ActionResult) -> None:
+        pose = result.true_pose
+        truth = oracle_features(world, pose)
+        percept = source.observe(pose)
+        np.add.at(counts, (percept, truth), 1.0)
+        state = true_state(model, pose)
+        np.add.at(mismatch, (truth, model.expected[state]), 1.0)
+        poses.append(pose.copy())
+
+    forward_outcomes(
+        world,
+        seed,
+        n_trials,
+        config=config,
+        on_event=on_event,
+        on_step=source.on_step,
+        on_reset=source.reset,
+    )
+    _, offsets = pose_offsets(model, np.asarray(poses).reshape(-1, 3))
+    return ObservationCalibration(counts, offsets, mismatch)
 
 
 def loop_route(

@@ -19,6 +19,21 @@ over all S states is one row pick plus one gather -- no loop over states and no
 
 Feature 4-vectors are encoded base 4 with the front sensor most significant:
 ``code = f[0]*64 + f[1]*16 + f[2]*4 + f[3]``.
+
+``StateObservationModel`` generalises eq. (3) to an uncertain expected feature: where
+the robot really stands at an observation event is spread around the node (a few
+centimetres along and across the corridor, a degree or two of heading), and near a
+threshold of the map oracle (a wall 2.0 m ahead, the corner of a side opening) the
+features true *there* differ from the ones true at the node's exact position. With
+``F[s, k]`` the expected 4-vector of state ``s`` seen from the node pose displaced by
+offset ``k`` of a measured sample (:func:`core.nav.map_model.offset_features`)::
+
+    O(o | s) = sum_k w_k prod_i v[o_i, F[s, k]_i]        ("mean": the pose marginal)
+    O(o | s) = max_k prod_i v[o_i, F[s, k]_i]            ("max": profile likelihood)
+
+both equal to eq. (3) when every offset shows the same features. The (s, k) pairs are
+deduplicated to the few distinct 4-vectors each state shows, so a likelihood is one
+gather of the 256 x 256 table plus one segment sum (or max) -- no loop over states.
 """
 
 from __future__ import annotations
@@ -195,3 +210,62 @@ class ObservationModel:
         percepts = (u[None, :] >= self._cdf[:, e]).sum(axis=0)
         # cdf[-1] may round to just below 1; never return an index past 'undefined'.
         return np.minimum(percepts, N_FEATURES - 1).astype(np.int64)
+
+
+class StateObservationModel:
+    """Eq. (3) mixed over the pose spread at observation events (module docstring).
+
+    Args:
+        confusion: ``(4, 4)`` column-stochastic ``v[percept, true_feature]``.
+        features: ``(S, K, 4)`` int expected features of each state from each of ``K``
+            pose offsets (``K = 1``: plain eq. (3) on ``features[:, 0]``).
+        reduce: ``"mean"`` (equal-weight marginal over the offsets) or ``"max"``.
+
+    Attributes:
+        base: the :class:`ObservationModel` of ``confusion`` (its 256 x 256 table).
+        state, code, weight: ``(M,)`` the distinct (state, expected code) pairs, sorted
+            by state, and the fraction of offsets showing each.
+    """
+
+    def __init__(self, confusion: npt.ArrayLike, features: npt.ArrayLike, reduce: str = "mean"):
+        if reduce not in ("mean", "max"):
+            raise ValueError(f"reduce must be 'mean' or 'max', got {reduce!r}")
+        self.base = ObservationModel(confusion)
+        self.confusion = self.base.confusion
+        f = np.asarray(features, dtype=np.int64)
+        if f.ndim != 3 or f.shape[2] != N_SENSORS or f.shape[1] < 1:
+            raise ValueError(f"features must have shape (S, K, 4), got {f.shape}")
+        self.n_states, k = f.shape[:2]
+        self.reduce = reduce
+        keys = np.arange(self.n_states)[:, None] * N_OBSERVATIONS + encode_features(f)
+        unique, counts = np.unique(keys.reshape(-1), return_counts=True)
+        self.state = unique // N_OBSERVATIONS
+        self.code = unique % N_OBSERVATIONS
+        self.weight = counts / float(k)
+        self._starts = np.flatnonzero(np.r_[True, np.diff(self.state) > 0])
+
+    def likelihood(self, observation: npt.ArrayLike) -> np.ndarray:
+        """``(S,)`` float64 O(o|s) for a ``(4,)`` int observation in DIRECTIONS order."""
+        return self.likelihood_coded(int(encode_features(observation)))
+
+    def likelihood_coded(self, observation_code: int) -> np.ndarray:
+        """``likelihood`` of an observation encoded by ``encode_features``."""
+        return self.joint_likelihood([observation_code])
+
+    def joint_likelihood(self, observation_codes: list[int]) -> np.ndarray:
+        """``(S,)`` O(o_1, ..., o_n | s) of several looks from the *same* pose.
+
+        The looks share the unknown pose offset, so they are multiplied inside the
+        mixture: ``sum_k w_k prod_j prod_i v[o_ji, F[s, k]_i]`` (max for "max").
+        Multiplying ``likelihood`` of each look instead would count the pose
+        spread once per look and drive the belief off a node whose features are
+        borderline.
+        """
+        if not observation_codes:
+            raise ValueError("need at least one observation")
+        per_code = self.base.table[int(observation_codes[0])].take(self.code)
+        for code in observation_codes[1:]:
+            per_code = per_code * self.base.table[int(code)].take(self.code)
+        if self.reduce == "max":
+            return np.maximum.reduceat(per_code, self._starts)
+        return np.bincount(self.state, weights=per_code * self.weight, minlength=self.n_states)

@@ -174,6 +174,8 @@ class TopologicalModel:
             raise ValueError("node_neighbors entries must be -1 or a node index")
         self.noise = noise if noise is not None else ActionNoise()
         self.expected: np.ndarray | None = None  # (S, 4) expected features, if tabulated
+        # (S, K, 4) expected features from K measured pose offsets about each node
+        self.offset_features: np.ndarray | None = None
         self.n_nodes: int = n
         self.n_states: int = n * N_HEADINGS
         self.transitions: dict[str, sparse.csr_array] = {
