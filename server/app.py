@@ -25,9 +25,11 @@ from core.labels import DIRECTIONS, FEATURES
 from core.world import World, load_world
 from server.jobs import JobRunner, restore_promoted_detectors
 from server.live import LiveSession, LiveState
-from server.routes import grids, health, jobs, models, robot
+from server.routes import grids, health, jobs, models, navigation, robot
+from server.routes import teach as teach_routes
 from server.scene_services import SceneServices
 from server.settings import Settings
+from server.teaching import TeachingService
 from storage.db import (
     DatabaseUnavailable,
     check_connection,
@@ -127,6 +129,8 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     app.state.engine, app.state.sessions, app.state.map_id = engine, sessions, map_id
     app.state.save_grid = partial(save_grid, sessions, map_id)
     live = app.state.live = LiveSession(world, seed=settings.seed, rate_hz=settings.rate_hz)
+    # Teaching: the view database is built lazily, on first use (about a second).
+    app.state.teaching = TeachingService(sessions, map_id, world, live)
     runner = app.state.jobs = JobRunner(sessions)
     scene = None
     try:
@@ -139,6 +143,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
             services = SceneServices(app, sessions, runner)
             scene = scene_class(live, host="127.0.0.1", port=settings.viser_port,
                                 save_grid=app.state.save_grid,
+                                teaching=app.state.teaching,
                                 get_counts=partial(count_grid_labels, sessions),
                                 **services.scene_kwargs())  # fmt: skip
             scene.start()
@@ -172,6 +177,9 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(grids.router)
     app.include_router(jobs.router)
     app.include_router(models.router)
+    app.include_router(navigation.router)
+    for router in teach_routes.routers:
+        app.include_router(router)
     if settings.viser:
         _, make_viser_router = _load_scene()
         app.include_router(make_viser_router(lambda: _scene_port(app)))

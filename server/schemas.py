@@ -8,7 +8,7 @@ from __future__ import annotations
 from datetime import datetime
 from typing import Annotated, Literal, get_args
 
-from pydantic import BaseModel, ConfigDict, Field
+from pydantic import BaseModel, ConfigDict, Field, model_validator
 
 from core.labels import FEATURES
 from server.live import MAX_SPEED, MAX_TURN_RATE, MODES
@@ -76,7 +76,7 @@ class RobotState(BaseModel):
     bumpers: list[bool] = Field(description="8 bumper contacts")
     grid: GridSummary
     oracle: dict[str, Feature] = Field(description="the true feature per direction")
-    mode: Mode
+    mode: str = Field(description="manual, wander, or a controller: navigate, recycle, teach")
     paused: bool
     velocity: VelocityOut
     rate_hz: float = Field(description="the steps per second asked for")
@@ -352,3 +352,174 @@ class ModelPage(BaseModel):
     total: int
     offset: int
     limit: int = Field(le=MAX_PAGE)
+
+
+# ---------------------------------------------------------------- teaching (issue #6)
+
+MAX_TEACHER_SIGNAL = 10.0
+"""The largest size of one reward or punishment (server.teaching.MAX_SIGNAL)."""
+
+
+class TaskCreate(BaseModel):
+    """``POST /api/tasks``: a new task (its name, 1 to 64 characters after stripping)."""
+
+    model_config = ConfigDict(extra="forbid", str_strip_whitespace=True)
+
+    name: str = Field(min_length=1, max_length=64, examples=["Room A"])
+
+
+class TaskOut(BaseModel):
+    """A task the teacher teaches."""
+
+    id: int
+    name: str
+    created_at: datetime
+    running: bool = Field(description="the teaching controller drives the robot for it now")
+
+
+class TeacherSignalIn(BaseModel):
+    """The size of a reward or punishment (``/punish`` gives ``-value``)."""
+
+    model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
+
+    value: float = Field(default=1.0, ge=0.0, le=MAX_TEACHER_SIGNAL,
+                         description="finite, 0 to 10; 0 is a neutral signal")  # fmt: skip
+
+
+class TeacherEventOut(BaseModel):
+    """One stored teacher event: the views it set, their values before and after."""
+
+    id: int
+    created_at: datetime
+    task: str
+    step: int = Field(description="the live session's step when it was given")
+    signal: float = Field(description="the reward (negative: punishment; 0 for an undo)")
+    kind: Literal["reward", "punish", "undo"]
+    reverts_event_id: int | None
+    view_ids: list[int]
+    values_before: list[float]
+    values_after: list[float]
+
+
+class TeachRunOut(BaseModel):
+    """``POST /api/teach/{task}/start`` and ``/stop``."""
+
+    task: str
+    mode: str = Field(description="the live session's mode after the command")
+
+
+class StoredViewOut(BaseModel):
+    """A stored view with its value for every task."""
+
+    id: int
+    index: int = Field(description="its place in the map's view database")
+    pose: PoseOut = Field(description="hidden truth, for plots only")
+    values: dict[str, float] = Field(description="task name -> value")
+    png: str = Field(description="URL of its panorama")
+
+
+class ViewsOut(BaseModel):
+    """``GET /api/views``: the live map's view database."""
+
+    tasks: list[str]
+    items: list[StoredViewOut]
+    feasible: list[int] = Field(description="views feasible at the teaching controller's "
+                                "last decision (empty when it is not running)")  # fmt: skip
+    target: int | None
+
+
+class GoalViewOut(BaseModel):
+    """One of the task's highest-valued views."""
+
+    id: int
+    value: float
+    png: str
+
+
+class GoalViewsOut(BaseModel):
+    task: str
+    items: list[GoalViewOut]
+
+
+# ---------------------------------------------------------------- navigation (issue 5)
+
+
+class NavigateRequest(_Command):
+    """``POST /api/navigate``: ``go`` to exactly one of node, room or landmark; or
+    ``stop``; or ``kidnap`` (teleport the robot, telling neither odometry nor belief)."""
+
+    action: Literal["go", "stop", "kidnap"] = "go"
+    node: int | None = Field(default=None, description="a node index 0..N-1")
+    room: str | None = Field(default=None, description="a room with an entrance node: A, B, Lab")
+    landmark: str | None = Field(default=None, description="a named node: 1..6, A, B, Lab")
+    observations: Literal["auto", "detector", "table1", "oracle"] = Field(
+        default="auto", description="auto: the promoted detector if any, else Table 1 noise"
+    )
+    belief: Literal["keep", "odometry", "uniform"] = Field(
+        default="keep", description="keep the current belief, or start it afresh"
+    )
+
+    @model_validator(mode="after")
+    def _one_target(self) -> NavigateRequest:
+        targets = [name for name in ("node", "room", "landmark") if getattr(self, name) is not None]
+        if self.action == "go" and len(targets) != 1:
+            raise ValueError("go needs exactly one of node, room or landmark")
+        if self.action != "go" and targets:
+            raise ValueError(f"{self.action} takes no {targets[0]}")
+        return self
+
+
+class NavigateOut(BaseModel):
+    """What a navigate command did; for ``go``, the planned route from the believed node."""
+
+    status: Literal["navigating", "stopped", "kidnapped"]
+    goal: int | None = None
+    goal_xy: list[float] | None = Field(default=None, description="metres")
+    route: list[int] = Field(default_factory=list, description="node indices, goal included")
+    believed_state: int | None = Field(default=None, description="state id node * 4 + heading")
+    observations: str | None = None
+    node: int | None = Field(default=None, description="kidnap: the node the robot is now at")
+    heading: int | None = Field(default=None, description="kidnap: 0 E, 1 N, 2 W, 3 S")
+    true_pose: list[float] | None = Field(default=None, description="kidnap: x, y (m), theta (rad)")
+
+
+class BeliefStateOut(BaseModel):
+    """One (node, heading) state."""
+
+    state: int = Field(description="node * 4 + heading")
+    node: int
+    heading: int = Field(description="0 east, 1 north, 2 west, 3 south")
+    xy: list[float] = Field(description="the node's position, metres")
+    probability: float
+
+
+class BeliefOut(BaseModel):
+    """``GET /api/belief``: the navigator's belief, parallel arrays over the S states."""
+
+    n_states: int
+    state_ids: list[int]
+    node: list[int]
+    heading: list[int]
+    belief: list[float] = Field(description="sums to 1; uniform before any navigation")
+    entropy: float = Field(description="bits")
+    most_likely: BeliefStateOut
+    true_state: BeliefStateOut = Field(description="hidden truth: nearest node and heading")
+    status: str = Field(description="idle, navigating, arrived, stopped, unreachable, gave up")
+    goal: int | None
+    route: list[int] = Field(description="nodes from the most likely node to the goal")
+    events: int = Field(description="observation events of the current run")
+    step: int | None
+
+
+class RecycleRequest(_Command):
+    """``POST /api/recycle``: put the trash can at a named position and hunt for it."""
+
+    position: str = Field(description="one of the map's can positions: A, B, C, D")
+
+
+class RecycleOut(BaseModel):
+    """The hunt that started."""
+
+    status: Literal["hunting"]
+    position: str
+    can_xy: list[float] = Field(description="metres")

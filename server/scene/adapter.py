@@ -32,7 +32,9 @@ from core.labels import DIRECTIONS, FEATURES
 from core.learn.predict import predict_features
 from server.live import LiveSession, LiveState
 from server.scene.gui import GetCounts, Prediction, SaveGrid, TeacherPanel
+from server.scene.navigate import NavigationPanels
 from server.scene.robot import RobotView
+from server.scene.teach import Teaching, TeachPanel
 from server.scene.training import JobStatus, Promote, StartJob, TrainingPanel
 from server.scene.world import add_world
 
@@ -67,6 +69,8 @@ class SceneAdapter:
             "model_id"}``, polled about once a second while the job is unfinished.
         promote: optional, ``promote(model_id)`` makes a finished job's model live
             (the Promote button).
+        teaching: optional, the teaching service (:class:`server.scene.teach.Teaching`):
+            the Teach folder and the stored views with their values per task.
     """
 
     def __init__(
@@ -83,14 +87,18 @@ class SceneAdapter:
         job_status: JobStatus | None = None,
         promote: Promote | None = None,
         get_detector_id: Callable[[], int | None] | None = None,
+        teaching: Teaching | None = None,
     ) -> None:
         self.live = live
         self._get_detector = get_detector
         self._get_detector_id = get_detector_id
+        self._teaching = teaching  # the Teach folder's service (server.teaching)
+        self.teach: TeachPanel | None = None
         self._start_job = start_job
         self._job_status = job_status
         self._promote = promote
         self.training: TrainingPanel | None = None
+        self.navigation: NavigationPanels | None = None  # belief, Navigate, Recycle
         self._shown: LiveState | None = None  # the state last drawn
         self._predict_lock = threading.Lock()  # one forward pass at a time
         self._prediction_key: tuple[Any, ...] | None = None
@@ -169,6 +177,12 @@ class SceneAdapter:
                 get_detector=self._get_detector,
                 get_detector_id=self._get_detector_id,
             )
+        self.navigation = NavigationPanels(server, self.live, self.world_nodes, self._detector)
+        if self._teaching is not None:
+            try:  # the first start builds the view database (about a second)
+                self.teach = TeachPanel(server, self._teaching)
+            except Exception:  # the rest of the scene works without it
+                log.exception("the Teach panel failed to start")
         self._prediction_key = None
         self.render(self.live.snapshot())
         self.update_prediction(force=True)
@@ -200,6 +214,10 @@ class SceneAdapter:
         with self._render_lock, server.atomic():
             robot.update(state)
             gui.sync(state)
+            if self.teach is not None:
+                self.teach.sync(state)
+            if self.navigation is not None:
+                self.navigation.sync(state)
         self._shown = state
 
     def set_prediction(
