@@ -26,6 +26,7 @@ from sqlalchemy import (
     String,
     Text,
     TypeDecorator,
+    UniqueConstraint,
 )
 from sqlalchemy.orm import DeclarativeBase, Mapped, mapped_column, relationship
 
@@ -362,3 +363,120 @@ class TrainedModel(Base):
 
     def __repr__(self) -> str:
         return f"TrainedModel(id={self.id!r}, kind={self.kind!r}, promoted={self.promoted!r})"
+
+
+# ---------------------------------------------------------------- teaching (issue #6)
+
+TEACHER_EVENT_KINDS: tuple[str, ...] = ("reward", "punish", "undo")
+"""What a teacher event is: a reward or punishment (the signal's sign), or an undo."""
+
+PANORAMA_SHAPE: tuple[int, int] = (120, 720)
+PANORAMA_NBYTES = PANORAMA_SHAPE[0] * PANORAMA_SHAPE[1]
+"""A stored view's panorama: ``(120, 720) uint8`` grey, row-major, 86400 bytes."""
+
+
+class TeachTask(Base):
+    """A task the teacher teaches by reward and punishment (``"Room A"``, ``"Lab"``)."""
+
+    __tablename__ = "tasks"
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    name: Mapped[str] = mapped_column(String(64), unique=True)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utc_now)
+
+    def __repr__(self) -> str:
+        return f"TeachTask(id={self.id!r}, name={self.name!r})"
+
+
+class StoredView(Base):
+    """One stored view of a map's view database: a panorama taken at an unknown pose.
+
+    ``view_index`` is the view's place (0..V-1) in the map's database; ``panorama`` the
+    ``(120, 720) uint8`` grey image (:attr:`panorama_grey`). The pose (metres, radians,
+    world frame) is hidden truth, kept for plots and tests only: nothing that learns or
+    navigates reads it.
+    """
+
+    __tablename__ = "stored_views"
+    __table_args__ = (
+        UniqueConstraint("map_id", "view_index", name="uq_stored_views_map_id_view_index"),
+        CheckConstraint(f"length(panorama) = {PANORAMA_NBYTES}", name="panorama_nbytes"),
+    )
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    map_id: Mapped[int] = mapped_column(ForeignKey("maps.id"), index=True)
+    view_index: Mapped[int] = mapped_column(Integer)
+    panorama: Mapped[bytes] = mapped_column(LargeBinary, deferred=True)
+    true_x: Mapped[float] = mapped_column(Float)
+    true_y: Mapped[float] = mapped_column(Float)
+    true_theta: Mapped[float] = mapped_column(Float)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utc_now)
+
+    @property
+    def panorama_grey(self) -> npt.NDArray[np.uint8]:
+        """The ``(120, 720) uint8`` panorama (a fresh, writable copy)."""
+        if len(self.panorama) != PANORAMA_NBYTES:
+            raise ValueError(f"panorama blob must be {PANORAMA_NBYTES} bytes")
+        return np.frombuffer(self.panorama, dtype=np.uint8).reshape(PANORAMA_SHAPE).copy()
+
+    @property
+    def true_pose(self) -> tuple[float, float, float]:
+        """``(x m, y m, theta rad)`` in the world frame; for plots and tests only."""
+        return (self.true_x, self.true_y, self.true_theta)
+
+    def __repr__(self) -> str:
+        return f"StoredView(id={self.id!r}, map_id={self.map_id!r}, index={self.view_index!r})"
+
+
+class ViewValue(Base):
+    """The value of one stored view for one task (an entry of the paper's vector v)."""
+
+    __tablename__ = "view_values"
+
+    task_id: Mapped[int] = mapped_column(ForeignKey("tasks.id"), primary_key=True)
+    view_id: Mapped[int] = mapped_column(ForeignKey("stored_views.id"), primary_key=True)
+    value: Mapped[float] = mapped_column(Float)
+
+
+class TeacherEvent(Base):
+    """One teacher signal, append-only: what it changed, so that it can be undone.
+
+    ``signal`` is the reward given (negative for a punishment, 0.0 for an undo);
+    ``step`` the live session's step when it was given. ``view_ids_json`` is the JSON
+    list of the stored views whose values it set, ``values_before_json`` and
+    ``values_after_json`` their values before and after, in the same order. An undo
+    names the event it reverts in ``reverts_event_id`` (each event is undone at most once).
+    """
+
+    __tablename__ = "teacher_events"
+    __table_args__ = (CheckConstraint(_one_of("kind", TEACHER_EVENT_KINDS), name="kind"),)
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    created_at: Mapped[datetime] = mapped_column(UTCDateTime(), default=utc_now)
+    task_id: Mapped[int] = mapped_column(ForeignKey("tasks.id"), index=True)
+    step: Mapped[int] = mapped_column(Integer)
+    signal: Mapped[float] = mapped_column(Float)
+    kind: Mapped[str] = mapped_column(String(8))
+    reverts_event_id: Mapped[int | None] = mapped_column(
+        ForeignKey("teacher_events.id"), unique=True
+    )
+    view_ids_json: Mapped[str] = mapped_column(Text)
+    values_before_json: Mapped[str] = mapped_column(Text)
+    values_after_json: Mapped[str] = mapped_column(Text)
+
+    task: Mapped[TeachTask] = relationship()
+
+    @property
+    def view_ids(self) -> list[int]:
+        return json.loads(self.view_ids_json)
+
+    @property
+    def values_before(self) -> list[float]:
+        return json.loads(self.values_before_json)
+
+    @property
+    def values_after(self) -> list[float]:
+        return json.loads(self.values_after_json)
+
+    def __repr__(self) -> str:
+        return f"TeacherEvent(id={self.id!r}, task_id={self.task_id!r}, kind={self.kind!r})"

@@ -56,9 +56,11 @@ def test_migration_0002_adds_the_job_tables_and_matches_the_models(db_url: str) 
     try:
         upgrade(engine, "0001")
         assert not JOB_TABLES & set(inspect(engine).get_table_names())
-        upgrade(engine)
+        upgrade(engine, "0002")
         assert set(inspect(engine).get_table_names()) >= JOB_TABLES
-        assert current_revision(engine) == head_revision() == "0002"
+        assert current_revision(engine) == "0002"
+        upgrade(engine)
+        assert current_revision(engine) == head_revision()
         assert _schema_diff(engine) == []
         downgrade(engine, "0001")
         assert not JOB_TABLES & set(inspect(engine).get_table_names())

@@ -17,6 +17,10 @@ TABLES = {
     "training_runs",
     "training_epochs",
     "models",
+    "tasks",
+    "stored_views",
+    "view_values",
+    "teacher_events",
 }
 
 
@@ -56,4 +60,4 @@ def test_downgrade_to_base_drops_every_table(engine: Engine) -> None:
 
 
 def test_head_revision_is_the_latest_migration() -> None:
-    assert head_revision() == "0002"
+    assert head_revision() == "0003"

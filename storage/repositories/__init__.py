@@ -42,6 +42,21 @@ from storage.repositories.jobs import (
     runs_with_status,
 )
 from storage.repositories.maps import get_or_create_map, map_digest
+from storage.repositories.teach import (
+    DuplicateTask,
+    add_stored_views,
+    add_teacher_event,
+    create_task,
+    ensure_task_values,
+    get_stored_view,
+    get_task_by_name,
+    last_undoable_event,
+    list_stored_views,
+    list_tasks,
+    list_teacher_events,
+    set_task_values,
+    task_values,
+)
 
 __all__ = [
     "MAX_PAGE",
@@ -80,4 +95,18 @@ __all__ = [
     "promote_model",
     "promoted_model",
     "runs_with_status",
+    # teaching
+    "DuplicateTask",
+    "add_stored_views",
+    "add_teacher_event",
+    "create_task",
+    "ensure_task_values",
+    "get_stored_view",
+    "get_task_by_name",
+    "last_undoable_event",
+    "list_stored_views",
+    "list_teacher_events",
+    "list_tasks",
+    "set_task_values",
+    "task_values",
 ]

@@ -1,0 +1,101 @@
+"""Live-teaching benchmark: from a Reward click to the recoloured squares being sent.
+
+Usage::
+
+    python benchmarks/bench_teach.py          # readable table
+    python benchmarks/bench_teach.py --json   # one JSON object
+
+Sets up what the app runs -- a SQLite database, the teaching service with the built-in
+map's 43 stored views, the viser scene with its Teach folder -- with the live session not
+started, the robot standing on a stored view and the teaching controller having made one
+decision (so a reward updates real active fields). Then it presses Reward ``--repeats``
+times. ``reward_to_scene_ms`` is the time from the button's callback to the end of the
+``server.atomic()`` block that assigns the new square colours (the TD step, the one
+transaction that writes values and event, and the recolouring); the median and the 90th
+percentile are printed. ``view_database_build_s`` is the first start's capture and storing.
+"""
+
+from __future__ import annotations
+
+import argparse
+import contextlib
+import json
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
+
+from core.world import load_world  # noqa: E402
+from server.live import LiveSession  # noqa: E402
+from server.scene import SceneAdapter  # noqa: E402
+from server.teaching import TeachingService  # noqa: E402
+from storage.db import make_engine, session_factory, transaction  # noqa: E402
+from storage.migrate import upgrade  # noqa: E402
+from storage.repositories import get_or_create_map  # noqa: E402
+
+
+def run(repeats: int) -> dict[str, float | int]:
+    """All figures, as a dict."""
+    world = load_world()
+    with tempfile.TemporaryDirectory() as tmp:
+        engine = make_engine(f"sqlite:///{Path(tmp) / 'bench.sqlite'}")
+        upgrade(engine)
+        sessions = session_factory(engine)
+        with transaction(sessions) as session:
+            map_id = get_or_create_map(session=session, name=world.name,
+                                       map_json=world.source_json).id  # fmt: skip
+        live = LiveSession(world, seed=0)
+        teaching = TeachingService(sessions, map_id, world, live)
+        start = time.perf_counter()
+        views = teaching.views()
+        build_s = time.perf_counter() - start
+        scene = SceneAdapter(live, port=0, teaching=teaching)
+        scene.start()
+        try:
+            panel = scene.teach
+            assert panel is not None
+            panel.new_task.value = "Room A"
+            panel.create.value = True
+            pose = views.poses[0].copy()
+            live.call(lambda s: setattr(s.sim, "true_pose", pose))
+            teaching.start("Room A").result(5.0)
+            live.step_once()  # one decision: the active fields of a real scan
+            times = []
+            for _ in range(repeats):
+                panel.reward.value = True
+                assert panel.last_reward_to_scene_ms is not None
+                times.append(panel.last_reward_to_scene_ms)
+            active = len(teaching.active_fields()[0])
+        finally:
+            scene.stop()
+            engine.dispose()
+    return {
+        "reward_to_scene_ms": float(np.median(times)),
+        "reward_to_scene_ms_p90": float(np.percentile(times, 90)),
+        "active_views": active,
+        "stored_views": len(views),
+        "view_database_build_s": build_s,
+        "repeats": repeats,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__)
+    ap.add_argument("--json", action="store_true")
+    ap.add_argument("--repeats", type=int, default=50)
+    args = ap.parse_args()
+    with contextlib.redirect_stdout(sys.stderr):  # viser's banner: keep stdout for figures
+        res = run(args.repeats)
+    if args.json:
+        print(json.dumps(res))
+        return
+    for k, v in res.items():
+        print(f"{k:28s} {v:.3f}" if isinstance(v, float) else f"{k:28s} {v}")
+
+
+if __name__ == "__main__":
+    main()

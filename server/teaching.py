@@ -1,0 +1,558 @@
+"""Live teaching by reward and punishment: the view database, the values and the controller.
+
+The robot keeps a database of panoramic views of the live map, taken at poses it does not
+know (:class:`ViewDatabase`, built once and stored, so that a restarted server reuses it).
+A :class:`TeachController` drives the live robot: at every decision it takes the live
+panorama, finds the feasible stored views (:func:`core.views.posediff.scan`: the *active
+fields* of the state), chooses a target among them by epsilon-rejection with the task's
+values, turns towards the target's estimated direction and moves a fixed step (by
+odometry). While nothing is feasible it wanders and looks again every few steps.
+
+The teacher's signals go through :class:`TeachingService`: a reward ``r`` (a punishment is
+``-r``) is one TD step of equation (5) with coarse coding over the move the teacher
+judges -- the robot's latest move towards a target, from the active fields ``s`` of the
+decision that chose the target to the active fields ``s'`` of the next decision::
+
+    V_i <- (1 - alpha) V_i + alpha (r + gamma mean_{j in s'} V_j)    for every i in s
+
+While that move is still under way (no next decision yet) ``s'`` is ``s``. Before the
+robot has chosen any target the signal judges where it stands: ``s`` is the current
+active set and the update is terminal (``V(s') = 0``); with no controller, that set comes
+from a scan of the live panorama. The new values and an
+append-only event row (the views, their values before and after) are written in one
+transaction; :meth:`TeachingService.undo` writes a new event that restores the values
+before the newest reward or punishment not undone yet. Values live in the database, so a
+restarted server resumes teaching where it stopped.
+
+Threads: the controller runs on the simulation thread and reads values without locking
+(each task's values are an immutable array replaced on every change); signals come from
+FastAPI's and viser's threads and are serialised by one lock. Nothing here calls viser.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import threading
+from collections.abc import Callable
+from concurrent.futures import Future
+from dataclasses import dataclass
+from datetime import datetime
+
+import numpy as np
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session, sessionmaker
+
+from core.views.capture import capture_grid, choose_stored_views, doorway_poses
+from core.views.posediff import PoseDiff, StoredViewIndex, extract_features, scan
+from core.views.td import epsilon_rejection, td_update
+from core.views.values import init_values
+from core.world.model import World
+from server.live import LiveSession
+from storage.db import transaction
+from storage.models import TeacherEvent
+from storage.repositories import (
+    add_stored_views,
+    add_teacher_event,
+    create_task,
+    ensure_task_values,
+    get_stored_view,
+    get_task_by_name,
+    last_undoable_event,
+    list_stored_views,
+    list_tasks,
+    list_teacher_events,
+    set_task_values,
+    task_values,
+)
+
+log = logging.getLogger(__name__)
+
+MODE = "teach"
+"""The live session's mode while the teaching controller drives."""
+EXTRAS_KEY = "teach"
+"""``LiveState.extras["teach"]``: ``{"task", "feasible", "target", "decisions", "epsilon"}``
+(stored-view ids; ``target`` None while nothing is feasible)."""
+MAX_SIGNAL = 10.0
+"""The largest size of one reward or punishment."""
+
+
+class UnknownTask(LookupError):
+    """No task has this name."""
+
+
+class NothingToUndo(RuntimeError):
+    """The task has no reward or punishment left to undo."""
+
+
+@dataclass(frozen=True)
+class TeachConfig:
+    """How the live teaching works (the paper's alpha, gamma and epsilon as defaults)."""
+
+    n_views: int = 43  # stored views, as in the paper
+    capture_seed: int = 0  # draws the capture grid's headings
+    views_seed: int = 1  # draws the first stored view when the map has no doorway
+    init_seed: int = 0  # a task's first values: U(-1e-7, 1e-7) from [init_seed, task id]
+    alpha: float = 0.9  # TD learning rate (kept fixed live: the teacher sets the pace)
+    gamma: float = 0.9  # discount
+    epsilon: float = 0.99  # rejection probability when teaching starts
+    decay: float = 0.95  # epsilon is multiplied by this every `epoch_decisions` decisions
+    epoch_decisions: int = 100
+    top_k: int = 8  # stored views verified with features per scan
+    step_m: float = 0.5  # the fixed step towards the target, metres of odometry
+    max_decision_steps: int = 40  # simulator steps before deciding again anyway
+    rescan_steps: int = 5  # steps between scans while nothing is feasible (wandering)
+    speed: float = 0.3  # forward speed, m/s
+    turn_gain: float = 2.0  # turn rate per radian of heading error, 1/s
+    max_turn: float = 1.0  # rad/s
+    aligned_rad: float = 0.35  # move forward only when facing the target this well
+
+
+@dataclass(frozen=True)
+class ViewDatabase:
+    """The live map's stored views.
+
+    Attributes:
+        ids: (V,) int64 stored-view row ids, in ``view_index`` order (position k = view k).
+        poses: (V, 3) x, y (m), theta (rad): hidden truth, for drawing only.
+        index: their features, for :func:`scan`.
+    """
+
+    ids: np.ndarray
+    poses: np.ndarray
+    index: StoredViewIndex
+
+    def __len__(self) -> int:
+        return len(self.ids)
+
+    def positions(self, view_ids: list[int] | np.ndarray) -> np.ndarray:
+        """(n,) int64 positions of ``view_ids`` (KeyError for a view not in the database)."""
+        where = {int(v): k for k, v in enumerate(self.ids)}
+        return np.array([where[int(v)] for v in view_ids], dtype=np.int64)
+
+
+@dataclass(frozen=True)
+class TaskInfo:
+    id: int
+    name: str
+    created_at: datetime
+
+
+@dataclass(frozen=True)
+class TeacherSignal:
+    """A stored teacher event (see :class:`storage.models.TeacherEvent`)."""
+
+    id: int
+    created_at: datetime
+    task: str
+    step: int
+    signal: float
+    kind: str
+    reverts_event_id: int | None
+    view_ids: list[int]
+    values_before: list[float]
+    values_after: list[float]
+
+
+def check_signal_size(size: float) -> float:
+    """``size`` as a float; ``ValueError`` unless finite and in ``[0, MAX_SIGNAL]``."""
+    size = float(size)
+    if not math.isfinite(size):
+        raise ValueError(f"value must be a finite number, got {size}")
+    if not 0.0 <= size <= MAX_SIGNAL:
+        raise ValueError(f"value must be between 0 and {MAX_SIGNAL:g}, got {size:g}")
+    return size
+
+
+def load_or_build_views(
+    sessions: sessionmaker[Session], map_id: int, world: World, config: TeachConfig
+) -> ViewDatabase:
+    """The map's stored views from the database, captured and stored first if there are none.
+
+    Capturing renders a panorama at every grid pose (about a second on the built-in map);
+    the stored views are the doorway poses plus farthest-point samples (fixed seeds).
+    """
+    with transaction(sessions) as session:
+        rows = list_stored_views(session=session, map_id=map_id)
+        stored = [(r.id, r.true_pose, r.panorama_grey) for r in rows]
+    if not stored:
+        capture = capture_grid(world, np.random.default_rng(config.capture_seed))
+        xy = capture.poses[:, :2]
+        n_views = min(config.n_views, len(capture))
+        doors = doorway_poses(world, xy)[:n_views]
+        chosen = choose_stored_views(xy, n_views, np.random.default_rng(config.views_seed),
+                                     include=doors)  # fmt: skip
+        try:
+            with transaction(sessions) as session:
+                rows = add_stored_views(session=session, map_id=map_id,
+                                        panoramas=capture.panoramas[chosen],
+                                        poses=capture.poses[chosen])  # fmt: skip
+                stored = [(r.id, r.true_pose, r.panorama_grey) for r in rows]
+        except IntegrityError:  # another process stored them meanwhile
+            return load_or_build_views(sessions, map_id, world, config)
+        log.info("stored %d views for map %d", len(stored), map_id)
+    ids = np.array([s[0] for s in stored], dtype=np.int64)
+    poses = np.array([s[1] for s in stored], dtype=np.float64).reshape(-1, 3)
+    index = StoredViewIndex.build([extract_features(s[2]) for s in stored])
+    return ViewDatabase(ids, poses, index)
+
+
+class TeachingService:
+    """Tasks, values and teacher signals for the live map; shared by the API and the scene.
+
+    Args:
+        sessions: the database's session factory (each method owns its transactions).
+        map_id: the live map's row.
+        world: the live map (for capturing the view database).
+        live: the live session (its step is stored with each event; its panorama gives
+            the active fields before the controller has run). None in unit tests.
+        config: see :class:`TeachConfig`.
+    """
+
+    def __init__(
+        self,
+        sessions: sessionmaker[Session],
+        map_id: int,
+        world: World,
+        live: LiveSession | None = None,
+        config: TeachConfig | None = None,
+    ) -> None:
+        self.sessions = sessions
+        self.map_id = map_id
+        self.world = world
+        self.live = live
+        self.config = config or TeachConfig()
+        self._lock = threading.RLock()  # serialises signals, undo and task creation
+        self._build_lock = threading.Lock()
+        self._views: ViewDatabase | None = None
+        self._values: dict[int, np.ndarray] = {}  # task id -> (V,) read-only, replaced
+        self.controller: TeachController | None = None
+        self._listeners: list[Callable[[], None]] = []
+
+    # ------------------------------------------------------------------ views and tasks
+
+    def views(self) -> ViewDatabase:
+        """The view database (built on first use, seconds; stored for the next start)."""
+        views = self._views
+        if views is not None:
+            return views
+        with self._build_lock:
+            if self._views is None:
+                self._views = load_or_build_views(self.sessions, self.map_id, self.world,
+                                                  self.config)  # fmt: skip
+            return self._views
+
+    def list_tasks(self) -> list[TaskInfo]:
+        """Every task, oldest first."""
+        with transaction(self.sessions) as session:
+            return [TaskInfo(t.id, t.name, t.created_at) for t in list_tasks(session=session)]
+
+    def task(self, name: str) -> TaskInfo:
+        """The task named ``name`` (:class:`UnknownTask` if none)."""
+        with transaction(self.sessions) as session:
+            row = get_task_by_name(session=session, name=name)
+            if row is None:
+                raise UnknownTask(f"no task named {name!r}")
+            return TaskInfo(row.id, row.name, row.created_at)
+
+    def create_task(self, name: str) -> TaskInfo:
+        """A new task with fresh values (``ValueError``: empty name; ``DuplicateTask``)."""
+        views = self.views()
+        with self._lock, transaction(self.sessions) as session:
+            row = create_task(session=session, name=name)
+            self._ensure_values(session, row.id, views)
+            info = TaskInfo(row.id, row.name, row.created_at)
+        self._notify()
+        return info
+
+    def values_of(self, task_id: int) -> np.ndarray:
+        """(V,) the task's values (read-only; no lock, safe on the simulation thread)."""
+        values = self._values.get(task_id)
+        if values is None:
+            with transaction(self.sessions) as session:
+                values = self._ensure_values(session, task_id, self.views())
+        return values
+
+    def all_values(self) -> dict[str, np.ndarray]:
+        """Task name -> (V,) values, tasks oldest first."""
+        return {t.name: self.values_of(t.id) for t in self.list_tasks()}
+
+    def goal_views(self, name: str, limit: int = 3) -> list[tuple[int, float]]:
+        """The ``limit`` views with the highest values of the task: what its goal looks like."""
+        values = self.values_of(self.task(name).id)
+        order = np.argsort(-values, kind="stable")[:limit]
+        ids = self.views().ids
+        return [(int(ids[k]), float(values[k])) for k in order]
+
+    def panorama(self, view_id: int) -> np.ndarray | None:
+        """(120, 720) uint8 panorama of a stored view of the live map, or None."""
+        with transaction(self.sessions) as session:
+            row = get_stored_view(session=session, id=view_id)
+            if row is None or row.map_id != self.map_id:
+                return None
+            return row.panorama_grey
+
+    def _ensure_values(self, session: Session, task_id: int, views: ViewDatabase) -> np.ndarray:
+        rng = np.random.default_rng([self.config.init_seed, task_id])
+        initial = init_values(1, len(views), rng)[0]
+        ensure_task_values(session=session, task_id=task_id, view_ids=views.ids.tolist(),
+                           initial=initial)  # fmt: skip
+        values = task_values(session=session, task_id=task_id, view_ids=views.ids.tolist())
+        values.flags.writeable = False
+        self._values[task_id] = values
+        return values
+
+    # ------------------------------------------------------------------ signals
+
+    def reward(self, name: str, size: float) -> TeacherSignal:
+        """Reward the last move by ``size`` (0..MAX_SIGNAL)."""
+        return self.signal(name, check_signal_size(size), "reward")
+
+    def punish(self, name: str, size: float) -> TeacherSignal:
+        """Punish the last move by ``size`` (0..MAX_SIGNAL): a reward of ``-size``."""
+        return self.signal(name, -check_signal_size(size), "punish")
+
+    def signal(self, name: str, reward: float, kind: str) -> TeacherSignal:
+        """One TD step (see the module docstring); values and event in one transaction."""
+        if not math.isfinite(reward):
+            raise ValueError(f"value must be a finite number, got {reward}")
+        task = self.task(name)
+        views = self.views()
+        active, next_active, terminal = self.active_fields()  # may wait on the sim thread
+        step = self._step()
+        with self._lock:
+            values = np.array(self.values_of(task.id), dtype=np.float64)
+            changed = np.unique(active)
+            before = values[changed].copy()
+            td_update(values, active, reward, next_active, self.config.alpha,
+                      self.config.gamma, terminal)  # fmt: skip
+            view_ids = views.ids[changed].tolist()
+            with transaction(self.sessions) as session:
+                set_task_values(session=session, task_id=task.id, view_ids=view_ids,
+                                values=values[changed].tolist())  # fmt: skip
+                row = add_teacher_event(session=session, task_id=task.id, step=step,
+                                        signal=reward, kind=kind, view_ids=view_ids,
+                                        values_before=before.tolist(),
+                                        values_after=values[changed].tolist())  # fmt: skip
+                event = _signal_of(row, task.name)
+            values.flags.writeable = False
+            self._values[task.id] = values
+        self._notify()
+        return event
+
+    def undo(self, name: str) -> TeacherSignal:
+        """Restore the values before the task's newest reward or punishment not yet undone.
+
+        The undo is itself an event (kind ``undo``, signal 0, ``reverts_event_id``).
+        Raises :class:`NothingToUndo` when there is none.
+        """
+        task = self.task(name)
+        views = self.views()
+        step = self._step()
+        with self._lock:
+            with transaction(self.sessions) as session:
+                last = last_undoable_event(session=session, task_id=task.id)
+                if last is None:
+                    raise NothingToUndo(f"task {task.name!r} has nothing to undo")
+                view_ids, restored = last.view_ids, last.values_before
+                current = task_values(session=session, task_id=task.id, view_ids=view_ids)
+                set_task_values(session=session, task_id=task.id, view_ids=view_ids,
+                                values=restored)  # fmt: skip
+                row = add_teacher_event(session=session, task_id=task.id, step=step,
+                                        signal=0.0, kind="undo", view_ids=view_ids,
+                                        values_before=current.tolist(), values_after=restored,
+                                        reverts_event_id=last.id)  # fmt: skip
+                event = _signal_of(row, task.name)
+            values = np.array(self.values_of(task.id), dtype=np.float64)
+            values[views.positions(view_ids)] = restored
+            values.flags.writeable = False
+            self._values[task.id] = values
+        self._notify()
+        return event
+
+    def events(self, name: str) -> list[TeacherSignal]:
+        """The task's events, oldest first."""
+        task = self.task(name)
+        with transaction(self.sessions) as session:
+            return [_signal_of(r, task.name) for r in
+                    list_teacher_events(session=session, task_id=task.id)]  # fmt: skip
+
+    def active_fields(self) -> tuple[np.ndarray, np.ndarray, bool]:
+        """``(s, s', terminal)``: the positions a signal updates, those it bootstraps from."""
+        controller = self.controller
+        fields = controller.fields() if controller is not None else None
+        if fields is not None:
+            return fields
+        return self.scan_live(), np.empty(0, dtype=np.int64), True
+
+    def scan_live(self) -> np.ndarray:
+        """(n,) positions of the views feasible from the live panorama (queued, waited for)."""
+        if self.live is None:
+            return np.empty(0, dtype=np.int64)
+        panorama = self.live.call(lambda s: s.sim.render_panorama())
+        found = scan(extract_features(panorama), self.views().index, top_k=self.config.top_k)
+        return np.array(sorted(found), dtype=np.int64)
+
+    # ------------------------------------------------------------------ driving
+
+    def start(self, name: str, seed: int = 0) -> Future:
+        """Let a new controller drive the live robot for task ``name`` (queued)."""
+        if self.live is None:
+            raise RuntimeError("no live session")
+        task = self.task(name)
+        controller = TeachController(self, task, np.random.default_rng([seed, task.id]))
+        self.controller = controller
+        return self.live.submit(lambda s: s.set_controller(MODE, controller))
+
+    def stop(self) -> Future:
+        """Stop the teaching controller (queued); the robot stands still in manual mode."""
+        if self.live is None:
+            raise RuntimeError("no live session")
+
+        def stop_teaching(session: LiveSession) -> None:
+            session.extras.pop(EXTRAS_KEY, None)
+            if session.mode == MODE:
+                session.set_mode("manual")
+
+        return self.live.submit(stop_teaching)
+
+    # ------------------------------------------------------------------ listeners
+
+    def add_listener(self, listener: Callable[[], None]) -> None:
+        """Call ``listener()`` on the signalling thread after values or tasks change."""
+        self._listeners.append(listener)
+
+    def _notify(self) -> None:
+        for listener in list(self._listeners):
+            try:
+                listener()
+            except Exception:  # a broken view must not lose the teacher's signal
+                log.exception("teaching listener failed")
+
+    def _step(self) -> int:
+        return 0 if self.live is None else int(self.live.snapshot().step)
+
+
+def _signal_of(row: TeacherEvent, task: str) -> TeacherSignal:
+    return TeacherSignal(
+        id=row.id,
+        created_at=row.created_at,
+        task=task,
+        step=row.step,
+        signal=row.signal,
+        kind=row.kind,
+        reverts_event_id=row.reverts_event_id,
+        view_ids=row.view_ids,
+        values_before=row.values_before,
+        values_after=row.values_after,
+    )
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+class TeachController:
+    """Drives the live robot for one task by the epsilon-rejection policy (sim thread only).
+
+    Reads only the live panorama, the odometry, the bumpers and the task's values.
+    """
+
+    def __init__(self, service: TeachingService, task: TaskInfo, rng: np.random.Generator):
+        self.service = service
+        self.task = task
+        self.config = service.config
+        self.views = service.views()
+        self.rng = rng
+        self.decisions = 0
+        self.target: int | None = None  # position of the target view
+        self._lock = threading.Lock()  # fields() is read from signalling threads
+        self._feasible = np.empty(0, dtype=np.int64)  # active fields of the latest scan
+        self._acted_from: np.ndarray | None = None  # ... of the latest decision with a target
+        self._acted_to: np.ndarray | None = None  # ... of the decision after that one
+        self._scans = 0
+        self._bearing_goal = 0.0  # odometric heading of the target, rad
+        self._origin = np.zeros(2)  # odometric position at the decision, m
+        self._steps = 0
+        self._due = True
+
+    @property
+    def epsilon(self) -> float:
+        """The rejection probability now (decays every ``epoch_decisions`` decisions)."""
+        epochs = self.decisions // self.config.epoch_decisions
+        return self.config.epsilon * self.config.decay**epochs
+
+    def fields(self) -> tuple[np.ndarray, np.ndarray, bool] | None:
+        """``(s, s', terminal)`` of the move a signal judges (see the module docstring),
+        or None before the first scan."""
+        with self._lock:
+            if self._scans == 0:
+                return None
+            if self._acted_from is None:
+                return self._feasible.copy(), np.empty(0, dtype=np.int64), True
+            after = self._acted_from if self._acted_to is None else self._acted_to
+            return self._acted_from.copy(), after.copy(), False
+
+    def act(self, session: LiveSession, obs: dict[str, np.ndarray]) -> tuple[float, float]:
+        """One step: decide when due, then turn towards the target and move."""
+        odom = np.asarray(obs["odometry"], dtype=np.float64)
+        bumped = bool(np.any(obs["bumpers"]))
+        self._steps += 1
+        if self._decision_due(odom, bumped):
+            self.decide(session, odom)
+        cfg = self.config
+        if self.target is None:
+            return session.wanderer.act(obs)  # explore until some view is feasible
+        if bumped:
+            self._due = True
+            return (-0.1, 0.0)
+        error = _wrap(self._bearing_goal - float(odom[2]))
+        omega = float(np.clip(cfg.turn_gain * error, -cfg.max_turn, cfg.max_turn))
+        v = cfg.speed if abs(error) < cfg.aligned_rad else 0.0
+        return (v, omega)
+
+    def _decision_due(self, odom: np.ndarray, bumped: bool) -> bool:
+        cfg = self.config
+        if self._due:
+            return True
+        if self.target is None:
+            return self._steps >= cfg.rescan_steps
+        moved = float(np.hypot(*(odom[:2] - self._origin)))
+        return bumped or moved >= cfg.step_m or self._steps >= cfg.max_decision_steps
+
+    def decide(self, session: LiveSession, odom: np.ndarray) -> None:
+        """Scan the live panorama, choose a target, publish ``extras["teach"]``."""
+        found: dict[int, PoseDiff] = scan(
+            extract_features(session.sim.render_panorama()), self.views.index,
+            top_k=self.config.top_k,
+        )  # fmt: skip
+        feasible = np.array(sorted(found), dtype=np.int64)
+        # Views the robot stands at have no direction: they are active, never a target.
+        heading = np.array([k for k in feasible if math.isfinite(found[int(k)].direction)],
+                           dtype=np.int64)  # fmt: skip
+        epsilon = self.epsilon
+        target = None
+        if len(heading):
+            values = self.service.values_of(self.task.id)
+            target = epsilon_rejection(values, heading, epsilon, self.rng)
+            self._bearing_goal = float(odom[2]) + found[target].direction
+        with self._lock:
+            if self._acted_from is not None and self._acted_to is None:
+                self._acted_to = feasible  # the move towards the last target is over
+            if target is not None:
+                self._acted_from, self._acted_to = feasible, None
+            self._feasible = feasible
+            self._scans += 1
+        self.target = target
+        self._origin = odom[:2].copy()
+        self._steps = 0
+        self._due = False
+        self.decisions += 1
+        ids = self.views.ids
+        session.extras[EXTRAS_KEY] = {
+            "task": self.task.name,
+            "feasible": tuple(int(ids[k]) for k in feasible),
+            "target": None if target is None else int(ids[target]),
+            "decisions": self.decisions,
+            "epsilon": epsilon,
+        }

@@ -1,0 +1,119 @@
+"""End to end in headless Chromium: open ``/``, wait for the scene, create a task in the
+Teach folder, click Reward, and see the value change through ``GET /api/views``.
+
+Uses Debian's ``/usr/bin/chromium`` through Playwright (never ``playwright install``).
+Skips without it, except on CI (``CI=true``), where a missing browser is a failure.
+"""
+
+from __future__ import annotations
+
+import re
+import threading
+import time
+from collections.abc import Iterator
+from pathlib import Path
+
+import httpx
+import pytest
+
+from tests.test_browser import (
+    CHROMIUM,
+    CHROMIUM_ARGS,
+    SCENE_TIMEOUT_MS,
+    _free_port,
+    _require_chromium,
+    _wait_for_scene,
+)
+
+pytestmark = [pytest.mark.browser, pytest.mark.slow]
+
+TASK = "Room A"
+
+
+@pytest.fixture
+def running_app(tmp_path: Path) -> Iterator[tuple[str, object]]:
+    """The full app under uvicorn on a free port, and the app object (for its live session)."""
+    _require_chromium()
+    import uvicorn
+
+    from server.app import create_app
+    from server.settings import Settings
+
+    port = _free_port()
+    app = create_app(Settings(db_url=f"sqlite:///{tmp_path / 'pavlov.db'}", port=port))
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
+    thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
+    thread.start()
+    deadline = time.monotonic() + 60
+    while not server.started:
+        if not thread.is_alive() or time.monotonic() > deadline:
+            pytest.fail("the app did not start")
+        time.sleep(0.05)
+    try:
+        yield f"http://127.0.0.1:{port}", app
+    finally:
+        server.should_exit = True
+        thread.join(timeout=15)
+
+
+def test_reward_in_the_browser_changes_the_value(running_app, tmp_path: Path) -> None:
+    from playwright.sync_api import expect, sync_playwright
+
+    url, app = running_app
+    teaching = app.state.teaching
+    # Test-only: stand the robot on stored view 0, so that a reward has an active field.
+    pose = teaching.views().poses[0].copy()
+    app.state.live.call(lambda s: setattr(s.sim, "true_pose", pose))
+
+    with sync_playwright() as playwright:
+        context = playwright.chromium.launch_persistent_context(
+            str(tmp_path / "chromium-profile"),
+            executable_path=str(CHROMIUM),
+            headless=True,
+            args=CHROMIUM_ARGS,
+            viewport={"width": 1440, "height": 900},
+        )
+        try:
+            page = context.pages[0] if context.pages else context.new_page()
+            page.goto(f"{url}/")
+            scene = page.frame_locator("#viser")
+            create = scene.get_by_role("button", name="Create")
+            expect(create).to_be_visible(timeout=SCENE_TIMEOUT_MS)
+            viser_frame = page.frame(url=lambda u: "/viser/" in u)
+            assert viser_frame is not None, "the viser iframe did not load"
+            _wait_for_scene(viser_frame, SCENE_TIMEOUT_MS)
+
+            # viser's text label points at another id than its input: find it by its row.
+            label = scene.locator("label", has_text=re.compile(r"^New task$"))
+            new_task = scene.locator(".mantine-Flex-root").filter(has=label).locator("input")
+            new_task.first.fill(TASK)
+            _wait_until(lambda: str(app.state.scene.teach.new_task.value) == TASK)
+            create.click()
+            expect(scene.get_by_text(f"Created task {TASK}", exact=False)).to_be_visible(
+                timeout=30_000
+            )
+            before = _value_of_view_0(url)
+            assert abs(before) <= 1e-7
+
+            scene.get_by_role("button", name="Reward").click()
+            expect(scene.get_by_text("view(s) updated", exact=False)).to_be_visible(timeout=30_000)
+        finally:
+            context.close()
+
+    after = _value_of_view_0(url)
+    assert after == pytest.approx(0.1 * before + 0.9 * 1.0, abs=1e-6)  # terminal TD step, r=1
+    events = httpx.get(f"{url}/api/tasks/Room%20A/events").json()
+    assert [e["kind"] for e in events] == ["reward"]
+
+
+def _wait_until(condition, timeout_s: float = 30.0) -> None:
+    deadline = time.monotonic() + timeout_s
+    while not condition():
+        if time.monotonic() > deadline:
+            pytest.fail("timed out waiting for the server to see the change")
+        time.sleep(0.05)
+
+
+def _value_of_view_0(url: str) -> float:
+    body = httpx.get(f"{url}/api/views").json()
+    return float(body["items"][0]["values"][TASK])

@@ -1,0 +1,283 @@
+"""Teaching over HTTP: tasks, rewards (and their error paths), undo, views, restarts.
+
+The live session is not started (``start_sim=False``): it steps only when a test says so.
+Where a test needs known active fields it installs a stub in place of the controller
+(``TeachingService.controller`` is what a signal reads its ``(s, s', terminal)`` from).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from fastapi.testclient import TestClient
+
+from server.app import create_app
+from server.settings import Settings
+from server.teaching import EXTRAS_KEY, MODE, TeachingService
+
+TASK = "Room A"
+URL_TASK = "Room%20A"
+
+
+class StubFields:
+    """Stands in for the controller: fixed active fields (view positions)."""
+
+    def __init__(self, active: list[int], next_active: list[int], terminal: bool = False):
+        self._fields = (np.array(active), np.array(next_active), terminal)
+
+    def fields(self) -> tuple[np.ndarray, np.ndarray, bool]:
+        return self._fields
+
+
+def make_client(db_path: Path) -> TestClient:
+    settings = Settings(db_url=f"sqlite:///{db_path}", viser=False, start_sim=False)
+    return TestClient(create_app(settings))
+
+
+@pytest.fixture
+def client(tmp_path: Path) -> Iterator[TestClient]:
+    with make_client(tmp_path / "p.sqlite") as test_client:
+        yield test_client
+
+
+@pytest.fixture
+def task_client(client: TestClient) -> TestClient:
+    assert client.post("/api/tasks", json={"name": TASK}).status_code == 201
+    return client
+
+
+def teaching_of(client: TestClient) -> TeachingService:
+    return client.app.state.teaching
+
+
+def values_of(client: TestClient, task: str = TASK) -> np.ndarray:
+    body = client.get("/api/views").json()
+    return np.array([item["values"][task] for item in body["items"]])
+
+
+def events_of(client: TestClient, task: str = URL_TASK) -> list[dict]:
+    response = client.get(f"/api/tasks/{task}/events")
+    assert response.status_code == 200
+    return response.json()
+
+
+# ---------------------------------------------------------------- tasks
+
+
+def test_create_and_list_tasks(client: TestClient) -> None:
+    assert client.get("/api/tasks").json() == []
+    response = client.post("/api/tasks", json={"name": "  Room A "})
+    assert response.status_code == 201
+    body = response.json()
+    assert body["name"] == "Room A" and body["running"] is False
+    assert [t["name"] for t in client.get("/api/tasks").json()] == ["Room A"]
+    values = values_of(client)
+    assert values.shape == (43,) and np.all(np.abs(values) <= 1e-7)
+
+
+def test_duplicate_task_is_409_and_stores_nothing(task_client: TestClient) -> None:
+    response = task_client.post("/api/tasks", json={"name": TASK})
+    assert response.status_code == 409
+    assert "already exists" in response.json()["detail"]
+    assert len(task_client.get("/api/tasks").json()) == 1
+
+
+@pytest.mark.parametrize("name", ["", "   "])
+def test_empty_task_name_is_422(client: TestClient, name: str) -> None:
+    response = client.post("/api/tasks", json={"name": name})
+    assert response.status_code == 422
+    assert response.json()["detail"].startswith("body.name:")
+    assert client.get("/api/tasks").json() == []
+
+
+# ---------------------------------------------------------------- reward error paths
+
+
+@pytest.mark.parametrize(
+    ("raw", "message"),
+    [
+        ('{"value": NaN}', "finite"),
+        ('{"value": Infinity}', "finite"),
+        ('{"value": -Infinity}', "finite"),
+        ('{"value": 11}', "less than or equal to 10"),
+        ('{"value": 1e308}', "less than or equal to 10"),
+        ('{"value": -3}', "greater than or equal to 0"),
+        ('{"value": "lots"}', "valid number"),
+    ],
+)
+@pytest.mark.parametrize("kind", ["reward", "punish"])
+def test_bad_signal_is_422_and_changes_nothing(
+    task_client: TestClient, kind: str, raw: str, message: str
+) -> None:
+    teaching_of(task_client).controller = StubFields([0, 1], [1, 2])
+    before = values_of(task_client)
+    response = task_client.post(
+        f"/api/teach/{URL_TASK}/{kind}", content=raw, headers={"content-type": "application/json"}
+    )
+    assert response.status_code == 422
+    detail = response.json()["detail"]
+    assert detail.startswith("body.value:") and message in detail
+    np.testing.assert_array_equal(values_of(task_client), before)
+    assert events_of(task_client) == []
+
+
+@pytest.mark.parametrize(
+    ("method", "path"),
+    [
+        ("post", "/api/teach/Nobody/reward"),
+        ("post", "/api/teach/Nobody/punish"),
+        ("post", "/api/teach/Nobody/undo"),
+        ("post", "/api/teach/Nobody/start"),
+        ("post", "/api/teach/Nobody/stop"),
+        ("get", "/api/tasks/Nobody/goal-views"),
+        ("get", "/api/tasks/Nobody/events"),
+    ],
+)
+def test_unknown_task_is_404(task_client: TestClient, method: str, path: str) -> None:
+    before = values_of(task_client)
+    kwargs = {"json": {"value": 1.0}} if path.endswith(("reward", "punish")) else {}
+    response = getattr(task_client, method)(path, **kwargs)
+    assert response.status_code == 404
+    assert response.json()["detail"] == "no task named 'Nobody'"
+    np.testing.assert_array_equal(values_of(task_client), before)
+    assert events_of(task_client) == []
+
+
+# ---------------------------------------------------------------- TD learning and undo
+
+
+def test_reward_changes_the_active_views_by_the_td_amount(task_client: TestClient) -> None:
+    teaching_of(task_client).controller = StubFields([3, 5, 8], [8, 13])
+    v = values_of(task_client)
+    response = task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": 3.0})
+    assert response.status_code == 200, response.text
+    # Equation (5) by hand: alpha = gamma = 0.9, V(s') the mean over s' (before the update).
+    target = 3.0 + 0.9 * (v[8] + v[13]) / 2.0
+    expected = v.copy()
+    for i in (3, 5, 8):
+        expected[i] = 0.1 * v[i] + 0.9 * target
+    after = values_of(task_client)
+    np.testing.assert_allclose(after, expected, rtol=0, atol=1e-12)
+    assert after[3] == pytest.approx(2.7, abs=1e-6)
+
+    event = response.json()
+    ids = [item["id"] for item in task_client.get("/api/views").json()["items"]]
+    assert event["kind"] == "reward" and event["signal"] == 3.0 and event["task"] == TASK
+    assert event["view_ids"] == [ids[3], ids[5], ids[8]]
+    assert event["values_before"] == pytest.approx([v[3], v[5], v[8]], abs=1e-15)
+    assert event["values_after"] == pytest.approx([expected[3], expected[5], expected[8]])
+    assert events_of(task_client) == [event]
+
+
+def test_punish_is_a_negative_reward(task_client: TestClient) -> None:
+    teaching_of(task_client).controller = StubFields([2], [], terminal=True)
+    v = values_of(task_client)
+    event = task_client.post(f"/api/teach/{URL_TASK}/punish", json={"value": 1.0}).json()
+    assert event["kind"] == "punish" and event["signal"] == -1.0
+    assert values_of(task_client)[2] == pytest.approx(0.1 * v[2] - 0.9, abs=1e-12)
+
+
+def test_undo_restores_the_values_and_is_an_event(task_client: TestClient) -> None:
+    teaching = teaching_of(task_client)
+    start = values_of(task_client)
+    teaching.controller = StubFields([1, 2], [2])
+    first = task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": 2.0}).json()
+    after_first = values_of(task_client)
+    teaching.controller = StubFields([2, 4], [4])
+    second = task_client.post(f"/api/teach/{URL_TASK}/punish", json={"value": 1.0}).json()
+
+    undo = task_client.post(f"/api/teach/{URL_TASK}/undo")
+    assert undo.status_code == 200
+    body = undo.json()
+    assert body["kind"] == "undo" and body["reverts_event_id"] == second["id"]
+    assert body["signal"] == 0.0 and body["view_ids"] == second["view_ids"]
+    assert body["values_after"] == second["values_before"]
+    np.testing.assert_array_equal(values_of(task_client), after_first)
+
+    again = task_client.post(f"/api/teach/{URL_TASK}/undo").json()
+    assert again["reverts_event_id"] == first["id"]
+    np.testing.assert_array_equal(values_of(task_client), start)
+
+    nothing = task_client.post(f"/api/teach/{URL_TASK}/undo")
+    assert nothing.status_code == 409 and "nothing to undo" in nothing.json()["detail"]
+    kinds = [e["kind"] for e in events_of(task_client)]
+    assert kinds == ["reward", "punish", "undo", "undo"]
+
+
+def test_goal_views_are_the_highest_valued(task_client: TestClient) -> None:
+    teaching_of(task_client).controller = StubFields([7], [], terminal=True)
+    task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": 3.0})
+    items = task_client.get("/api/views").json()["items"]
+    goal = task_client.get(f"/api/tasks/{URL_TASK}/goal-views", params={"limit": 2}).json()
+    assert goal["task"] == TASK and len(goal["items"]) == 2
+    assert goal["items"][0]["id"] == items[7]["id"]
+    assert goal["items"][0]["value"] == pytest.approx(2.7, abs=1e-6)
+    png = task_client.get(goal["items"][0]["png"])
+    assert png.status_code == 200 and png.headers["content-type"] == "image/png"
+    assert png.content.startswith(b"\x89PNG")
+    assert task_client.get("/api/views/999999.png").status_code == 404
+
+
+# ---------------------------------------------------------------- restart
+
+
+def test_a_restarted_server_resumes_values_and_events(tmp_path: Path) -> None:
+    db = tmp_path / "shared.sqlite"
+    with make_client(db) as first:
+        first.post("/api/tasks", json={"name": TASK})
+        teaching_of(first).controller = StubFields([0, 4], [4, 9])
+        event = first.post(f"/api/teach/{URL_TASK}/reward", json={"value": 1.5}).json()
+        values = values_of(first)
+        view_ids = [item["id"] for item in first.get("/api/views").json()["items"]]
+    with make_client(db) as second:
+        assert [t["name"] for t in second.get("/api/tasks").json()] == [TASK]
+        assert [item["id"] for item in second.get("/api/views").json()["items"]] == view_ids
+        np.testing.assert_array_equal(values_of(second), values)
+        assert events_of(second) == [event]
+        undo = second.post(f"/api/teach/{URL_TASK}/undo").json()
+        assert undo["reverts_event_id"] == event["id"]
+        assert values_of(second)[0] == pytest.approx(event["values_before"][0], abs=0)
+
+
+# ---------------------------------------------------------------- the controller
+
+
+def test_the_controller_steps_and_publishes_feasible_views(task_client: TestClient) -> None:
+    live = task_client.app.state.live
+    response = task_client.post(f"/api/teach/{URL_TASK}/start")
+    assert response.status_code == 200 and response.json() == {"task": TASK, "mode": MODE}
+    assert task_client.get("/api/tasks").json()[0]["running"] is True
+    start = live.snapshot().odometric_pose.copy()
+    for _ in range(40):
+        state = live.step_once()
+    assert state.mode == MODE
+    shown = state.extras[EXTRAS_KEY]
+    ids = {item["id"] for item in task_client.get("/api/views").json()["items"]}
+    assert shown["task"] == TASK and shown["decisions"] >= 1
+    assert set(shown["feasible"]) <= ids
+    assert shown["target"] is None or shown["target"] in shown["feasible"]
+    assert not np.allclose(state.odometric_pose, start)
+    views = task_client.get("/api/views").json()
+    assert views["feasible"] == list(shown["feasible"]) and views["target"] == shown["target"]
+
+    stopped = task_client.post(f"/api/teach/{URL_TASK}/stop").json()
+    assert stopped["mode"] == "manual"
+    assert EXTRAS_KEY not in live.snapshot().extras
+
+
+def test_the_controller_sees_the_view_it_stands_on(task_client: TestClient) -> None:
+    """Standing on a stored view, the robot finds it feasible: an active field of its state."""
+    teaching = teaching_of(task_client)
+    views = teaching.views()
+    live = task_client.app.state.live
+    pose = views.poses[0].copy()
+    live.call(lambda s: setattr(s.sim, "true_pose", pose))  # test-only: put the robot there
+    task_client.post(f"/api/teach/{URL_TASK}/start")
+    state = live.step_once()
+    shown = state.extras[EXTRAS_KEY]
+    assert int(views.ids[0]) in shown["feasible"]
+    fields = teaching.controller.fields()
+    assert fields is not None and 0 in fields[0].tolist()

@@ -1,0 +1,137 @@
+"""The Teach folder and the stored views in the viser scene, driven without a browser.
+
+Buttons are pressed by assigning ``value`` (viser then runs their callbacks). The live
+session is not started, so the commands the panel queues run at once.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+from collections.abc import Iterator
+from pathlib import Path
+
+import numpy as np
+import pytest
+from sqlalchemy import Engine
+
+from core.world import load_world
+from server.live import LiveSession
+from server.scene import SceneAdapter
+from server.scene.teach import GREY, NO_TASK, value_colors
+from server.teaching import EXTRAS_KEY, MODE, TeachingService
+from storage.db import make_engine, session_factory, transaction
+from storage.migrate import upgrade
+from storage.repositories import get_or_create_map
+
+
+class StubFields:
+    def __init__(self, active: list[int], next_active: list[int]):
+        self._fields = (np.array(active), np.array(next_active), False)
+
+    def fields(self):
+        return self._fields
+
+
+@pytest.fixture(scope="module")
+def world():
+    return load_world()
+
+
+@pytest.fixture
+def engine(tmp_path: Path) -> Iterator[Engine]:
+    db = make_engine(f"sqlite:///{tmp_path / 'scene.sqlite'}")
+    upgrade(db)
+    yield db
+    db.dispose()
+
+
+@pytest.fixture
+def scene(world, engine: Engine) -> Iterator[SceneAdapter]:
+    sessions = session_factory(engine)
+    with transaction(sessions) as session:
+        map_id = get_or_create_map(session=session, name=world.name, map_json=world.source_json).id
+    live = LiveSession(world, seed=0)
+    teaching = TeachingService(sessions, map_id, world, live)
+    adapter = SceneAdapter(live, port=0, teaching=teaching)
+    adapter.start()
+    try:
+        yield adapter
+    finally:
+        adapter.stop()
+
+
+def press(handle) -> None:
+    handle.value = True
+
+
+def test_value_colours_are_grey_at_zero_and_green_or_red_at_the_extremes() -> None:
+    colors = value_colors(np.array([0.0, 3.0, -3.0, 1e-7, np.nan]))
+    np.testing.assert_array_equal(colors[0], GREY.astype(np.uint8))
+    assert colors[1, 1] > colors[1, 0] and colors[2, 0] > colors[2, 1]
+    np.testing.assert_array_equal(colors[3], colors[0])
+    np.testing.assert_array_equal(colors[4], colors[0])
+
+
+def test_create_a_task_and_reward_recolours_its_squares(scene: SceneAdapter) -> None:
+    panel = scene.teach
+    assert panel is not None and panel.squares is None
+    assert panel.task.value == NO_TASK
+    press(panel.reward)
+    assert "Create a task first" in panel.status.content
+
+    panel.new_task.value = "Room A"
+    press(panel.create)
+    assert panel.task.value == "Room A" and "Created" in panel.status.content
+    panel.new_task.value = "Lab"
+    press(panel.create)
+    panel.task.value = "Room A"
+    n_views = len(panel.view_ids)
+    colors = np.asarray(panel.squares.batched_colors).reshape(n_views, 2, 3)
+    assert np.all(colors == GREY.astype(np.uint8))
+
+    panel.teaching.controller = StubFields([4, 6], [6])
+    panel.size.value = 3.0
+    press(panel.reward)
+    assert panel.last_reward_to_scene_ms is not None and panel.last_reward_to_scene_ms >= 0
+    assert "2 view(s) updated" in panel.status.content
+    colors = np.asarray(panel.squares.batched_colors).reshape(n_views, 2, 3)
+    for k in (4, 6):  # Room A's square of the rewarded views turned green
+        assert colors[k, 0, 1] > colors[k, 0, 0]
+        np.testing.assert_array_equal(colors[k, 1], GREY.astype(np.uint8))  # Lab: untouched
+    assert np.all(colors[[0, 1, 2, 3, 5], 0] == GREY.astype(np.uint8))
+
+    press(panel.undo)
+    assert "Undid event" in panel.status.content
+    colors = np.asarray(panel.squares.batched_colors).reshape(n_views, 2, 3)
+    assert np.all(colors == GREY.astype(np.uint8))
+    press(panel.undo)
+    assert "Nothing undone" in panel.status.content
+
+
+def test_start_and_stop_drive_the_live_robot(scene: SceneAdapter) -> None:
+    panel = scene.teach
+    panel.new_task.value = "Room B"
+    press(panel.create)
+    press(panel.start)
+    assert scene.live.mode == MODE and "Teaching" in panel.status.content
+    scene.live.step_once()
+    press(panel.stop)
+    assert scene.live.mode == "manual" and EXTRAS_KEY not in scene.live.extras
+
+
+def test_feasible_views_and_the_target_are_highlighted(scene: SceneAdapter) -> None:
+    panel = scene.teach
+    ids = panel.view_ids
+    state = dataclasses.replace(
+        scene.live.snapshot(),
+        mode=MODE,
+        extras={EXTRAS_KEY: {"task": "x", "feasible": (int(ids[2]), int(ids[9])),
+                             "target": int(ids[9])}},
+    )  # fmt: skip
+    scene.render(state)
+    assert panel.feasible.visible and panel.target.visible
+    np.testing.assert_allclose(np.asarray(panel.feasible.points)[:, :2],
+                               panel.poses[[2, 9], :2], atol=1e-2)  # fmt: skip
+    np.testing.assert_allclose(panel.target.position[:2], panel.poses[9, :2])
+    scene.render(dataclasses.replace(state, mode="manual"))
+    assert not panel.feasible.visible and not panel.target.visible

@@ -1,0 +1,96 @@
+"""The teaching tables on SQLite and PostgreSQL: tasks, stored views, values, events."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sqlalchemy.exc import IntegrityError
+from sqlalchemy.orm import Session
+
+from storage.models import PANORAMA_SHAPE
+from storage.repositories import (
+    DuplicateTask,
+    add_stored_views,
+    add_teacher_event,
+    create_task,
+    ensure_task_values,
+    get_or_create_map,
+    last_undoable_event,
+    list_stored_views,
+    list_tasks,
+    list_teacher_events,
+    set_task_values,
+    task_values,
+)
+
+
+def _views(session: Session, n: int = 4) -> list[int]:
+    map_row = get_or_create_map(session=session, name="m", map_json="{}")
+    rng = np.random.default_rng(0)
+    panoramas = rng.integers(0, 256, size=(n, *PANORAMA_SHAPE), dtype=np.uint8)
+    poses = rng.uniform(0, 5, size=(n, 3))
+    rows = add_stored_views(session=session, map_id=map_row.id, panoramas=panoramas, poses=poses)
+    stored = list_stored_views(session=session, map_id=map_row.id)
+    assert [r.view_index for r in stored] == list(range(n))
+    np.testing.assert_array_equal(stored[1].panorama_grey, panoramas[1])
+    assert stored[-1].true_pose == pytest.approx(tuple(poses[-1]))
+    return [r.id for r in rows]
+
+
+def test_tasks_are_unique_and_named(db_session: Session) -> None:
+    create_task(session=db_session, name=" Lab ")
+    with pytest.raises(DuplicateTask):
+        create_task(session=db_session, name="Lab")
+    with pytest.raises(ValueError, match="1 to 64"):
+        create_task(session=db_session, name="  ")
+    assert [t.name for t in list_tasks(session=db_session)] == ["Lab"]
+
+
+def test_a_map_stores_each_view_index_once(db_session: Session) -> None:
+    map_id = get_or_create_map(session=db_session, name="m", map_json="{}").id
+    _views(db_session, 2)
+    with pytest.raises(IntegrityError), db_session.begin_nested():
+        add_stored_views(session=db_session, map_id=map_id,
+                         panoramas=np.zeros((1, *PANORAMA_SHAPE), np.uint8),
+                         poses=np.zeros((1, 3)))  # fmt: skip
+
+
+def test_values_are_created_once_and_overwritten(db_session: Session) -> None:
+    view_ids = _views(db_session)
+    task = create_task(session=db_session, name="Room A")
+    initial = np.array([1e-8, -2e-8, 3e-8, 0.0])
+    assert ensure_task_values(session=db_session, task_id=task.id, view_ids=view_ids,
+                              initial=initial) == 4  # fmt: skip
+    assert ensure_task_values(session=db_session, task_id=task.id, view_ids=view_ids,
+                              initial=initial + 1) == 0  # fmt: skip
+    set_task_values(session=db_session, task_id=task.id, view_ids=view_ids[1:3], values=[2.5, -1])
+    got = task_values(session=db_session, task_id=task.id, view_ids=view_ids)
+    np.testing.assert_array_equal(got, [1e-8, 2.5, -1.0, 0.0])
+    with pytest.raises(LookupError):
+        set_task_values(session=db_session, task_id=task.id, view_ids=[999999], values=[1.0])
+
+
+def test_the_last_undoable_event_skips_undone_ones(db_session: Session) -> None:
+    view_ids = _views(db_session)
+    task = create_task(session=db_session, name="Room B")
+    assert last_undoable_event(session=db_session, task_id=task.id) is None
+
+    def add(kind: str, reverts: int | None = None) -> int:
+        return add_teacher_event(session=db_session, task_id=task.id, step=7, signal=1.0,
+                                 kind=kind, view_ids=view_ids[:1], values_before=[0.0],
+                                 values_after=[0.9], reverts_event_id=reverts).id  # fmt: skip
+
+    first, second = add("reward"), add("punish")
+    assert last_undoable_event(session=db_session, task_id=task.id).id == second
+    add("undo", reverts=second)
+    assert last_undoable_event(session=db_session, task_id=task.id).id == first
+    add("undo", reverts=first)
+    assert last_undoable_event(session=db_session, task_id=task.id) is None
+    events = list_teacher_events(session=db_session, task_id=task.id)
+    assert [e.kind for e in events] == ["reward", "punish", "undo", "undo"]
+    assert events[0].view_ids == view_ids[:1] and events[0].values_after == [0.9]
+    assert events[0].created_at.tzinfo is not None
+    with pytest.raises(ValueError, match="kind"):
+        add("applause")
+    with pytest.raises(IntegrityError), db_session.begin_nested():
+        add("undo", reverts=first)  # an event is undone once
