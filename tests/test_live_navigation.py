@@ -20,7 +20,7 @@ from server import navigation
 from server.app import create_app
 from server.live import LiveSession, LiveState
 from server.scene import SceneAdapter
-from server.scene.belief import MAX_BAR_M, MIN_BAR_M, bar_heights
+from server.scene.belief import FULL_BAR_P, MAX_BAR_M, MIN_BAR_M, bar_heights
 from server.scene.navigate import floor_point
 from server.settings import Settings
 
@@ -257,16 +257,20 @@ def test_the_belief_bars_follow_the_belief(scene: SceneAdapter, live: LiveSessio
     bars = panels.belief.bars
     n_states = 4 * len(world.nodes)
     assert bars.batched_positions.shape == (n_states, 3)
-    np.testing.assert_allclose(bars.batched_scales[:, 2], MAX_BAR_M)  # uniform: all the same
+    # Uniform over 1,312 states: a flat field of slivers, not a forest of full bars.
+    uniform_height = MAX_BAR_M / FULL_BAR_P / n_states
+    np.testing.assert_allclose(bars.batched_scales[:, 2], uniform_height, rtol=1e-5)
     live.call(lambda s: navigation.start_navigation(s, world.nodes.landmarks["3"]))
     state = run_until(live, lambda s: s.extras["navigation"]["events"] >= 3, 400)
     scene.render(live.snapshot())
     belief = state.extras["navigation"]["belief"]
     heights = bars.batched_scales[:, 2]
     np.testing.assert_allclose(heights, bar_heights(belief), rtol=1e-6)
-    tall = belief / belief.max() * MAX_BAR_M > MIN_BAR_M
-    np.testing.assert_allclose(heights[tall] / heights[tall].max(), (belief / belief.max())[tall],
+    # Heights are proportional to probability up to FULL_BAR_P, then capped.
+    between = (belief * MAX_BAR_M / FULL_BAR_P > MIN_BAR_M) & (belief < FULL_BAR_P)
+    np.testing.assert_allclose(heights[between], belief[between] * MAX_BAR_M / FULL_BAR_P,
                                rtol=1e-5)  # fmt: skip
+    assert heights.max() == pytest.approx(MAX_BAR_M)  # the belief is confident after 3 events
     np.testing.assert_allclose(bars.batched_positions[:, 2], heights / 2, rtol=1e-6)
     best = int(np.argmax(belief))
     assert tuple(panels.belief.most_likely.position[:2]) == pytest.approx(

@@ -33,7 +33,10 @@ BAR_OFFSET_M = 0.22
 """Metres from the node centre towards the bar's heading."""
 BAR_WIDTH_M = 0.14
 MAX_BAR_M = 1.5
-"""Height of the most probable state's bar, metres."""
+"""Height of a bar whose state holds ``FULL_BAR_P`` or more of the belief, metres."""
+FULL_BAR_P = 0.05
+"""Probability drawn at full height: absolute, so a spread-out belief looks low and flat
+(a uniform belief over 1,312 states is a field of slivers), a confident one tall."""
 MIN_BAR_M = 0.01
 """Every state keeps a sliver, so the lattice of states stays visible."""
 BAR_LOW = np.array([200, 210, 225], dtype=np.float64)
@@ -45,10 +48,9 @@ _HEADING_UNITS = np.array([[1.0, 0.0], [0.0, 1.0], [-1.0, 0.0], [0.0, -1.0]])
 
 
 def bar_heights(belief: np.ndarray) -> np.ndarray:
-    """``(S,)`` float32 metres: ``MAX_BAR_M * p / max(p)``, at least ``MIN_BAR_M``."""
+    """``(S,)`` float32 metres: ``MAX_BAR_M * min(1, p / FULL_BAR_P)``, at least ``MIN_BAR_M``."""
     p = np.asarray(belief, dtype=np.float64)
-    top = float(p.max()) if p.size else 0.0
-    scaled = MAX_BAR_M * p / top if top > 0.0 else np.zeros_like(p)
+    scaled = MAX_BAR_M * np.minimum(1.0, p / FULL_BAR_P)
     return np.maximum(scaled, MIN_BAR_M).astype(np.float32)
 
 
