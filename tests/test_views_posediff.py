@@ -72,3 +72,33 @@ def test_scan_and_cache_roundtrip(world, tmp_path):
     again = MemoryPoseDiffCache.load(tmp_path / "c.npz").get(0, 1)
     assert again is not None and again.feasible == found[1].feasible
     assert np.isclose(again.rotation, found[1].rotation)
+
+
+def test_column_ranges_match_ray_cast(world):
+    from core.geometry import cast_rays
+    from core.views.posediff import COLUMN_RAD, column_ranges
+
+    pose = (10.0, 9.0, 0.3)
+    rho = column_ranges(render_panorama(world, pose, Lighting.neutral()))
+    ang = pose[2] + np.arange(720) * COLUMN_RAD
+    dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+    truth = cast_rays(np.array(pose[:2]), dirs, world.segments.a, world.segments.b, 60.0)
+    ok = np.isfinite(rho)
+    assert ok.mean() > 0.9
+    rel = np.abs(rho[ok] / truth.distance[ok] - 1.0)
+    assert np.median(rel) < 0.03 and np.percentile(rel, 90) < 0.06
+
+
+def test_distance_estimate_nearby(world):
+    rng = np.random.default_rng(11)
+    errs = []
+    for _ in range(12):
+        x, y = rng.uniform(8, 14), rng.uniform(7, 12)  # room A
+        step, ang = rng.uniform(1.0, 2.5), rng.uniform(-np.pi, np.pi)
+        cur = (x, y, rng.uniform(-np.pi, np.pi))
+        view = (x + step * np.cos(ang), y + step * np.sin(ang), rng.uniform(-np.pi, np.pi))
+        d = pose_difference(_feat(world, view), _feat(world, cur))
+        if d.feasible and not d.at_view:
+            errs.append(abs(d.distance - step))
+    assert len(errs) >= 5
+    assert np.median(errs) < 0.3  # camera heights (1 m)

@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from core.geometry import cast_rays
-from core.views.capture import capture_grid, choose_stored_views
+from core.views.capture import capture_grid, choose_stored_views, doorway_poses
 from core.views.posediff import PoseDiff
 from core.views.td import TDParams
 from core.views.teacher import EmulatedTeacher
@@ -17,7 +17,8 @@ from core.world import load_world
 def test_quick_teach_improves_over_untrained():
     world = load_world()
     cap = capture_grid(world, np.random.default_rng(0))
-    views = choose_stored_views(cap.poses[:, :2], 43, np.random.default_rng(1))
+    doors = doorway_poses(world, cap.poses[:, :2])
+    views = choose_stored_views(cap.poses[:, :2], 43, np.random.default_rng(1), include=doors)
     p = cap.poses
 
     def oracle(s: int, v: int) -> PoseDiff:  # areas X_i: visible within 5 m
@@ -34,7 +35,7 @@ def test_quick_teach_improves_over_untrained():
         )
 
     vw = build_view_world(cap, views, oracle)
-    teacher = EmulatedTeacher(world, "B")
+    teacher = EmulatedTeacher(world, "A")
     dest = destination_mask(vw, teacher)
     before = greedy_success(vw, init_values(1, len(views), np.random.default_rng(9))[0], dest)
     run = train_task(vw, teacher, np.random.default_rng(0), params=TDParams(epochs=30))

@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 
 from core.views.cache import MemoryPoseDiffCache, fill_cache
-from core.views.capture import capture_grid, choose_stored_views
+from core.views.capture import capture_grid, choose_stored_views, doorway_poses
 from core.views.posediff import extract_features, pose_difference
 from core.views.td import TDParams
 from core.views.teacher import EmulatedTeacher
@@ -38,6 +38,7 @@ def _log(msg: str) -> None:
 def posediff_quality(capture, views, cache) -> dict[str, float]:
     """Direction error and false-feasibility rate of the cached estimates vs hidden poses."""
     errs, feas, false, n = [], 0, 0, 0
+    derr, at_ok, at_n = [], 0, 0
     p = capture.poses
     for s in range(len(capture)):
         for v, ci in enumerate(views):
@@ -47,6 +48,11 @@ def posediff_quality(capture, views, cache) -> dict[str, float]:
                 continue
             feas += 1
             delta = p[ci, :2] - p[s, :2]
+            if d.at_view:
+                at_n += 1
+                at_ok += int(np.hypot(*delta) < 0.75)
+            if np.isfinite(d.distance) and not d.at_view:
+                derr.append(abs(d.distance - np.hypot(*delta)))
             if np.hypot(*delta) < 1e-9 or not np.isfinite(d.direction):
                 continue
             truth = np.arctan2(delta[1], delta[0]) - p[s, 2]
@@ -60,6 +66,9 @@ def posediff_quality(capture, views, cache) -> dict[str, float]:
         "direction_error_deg_median": float(np.nanmedian(errs_a)),
         "direction_error_deg_p90": float(np.nanpercentile(errs_a, 90)),
         "false_feasibility_rate": false / max(feas, 1),
+        "distance_error_m_median": float(np.median(derr)) if derr else None,
+        "at_view_pairs": at_n,
+        "at_view_correct_rate": at_ok / max(at_n, 1),
     }
 
 
@@ -132,7 +141,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--seed", type=int, default=0, help="capture headings and stored views")
     ap.add_argument("--policy", choices=("rejection", "greedy", "both"), default="both")
     ap.add_argument("--seeds", type=int, default=5, help="learning seeds per task and policy")
-    ap.add_argument("--move", choices=("paper", "estimated"), default="paper")
+    ap.add_argument(
+        "--move",
+        choices=("paper", "estimated"),
+        default="estimated",
+        help="estimated: the step follows D's direction (image only); paper: the neighbour "
+        "nearest the target's true position, as in the paper's emulation",
+    )
+    ap.add_argument(
+        "--doorway-views",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="store a view in every open doorway (the rest by farthest-point sampling)",
+    )
     ap.add_argument("--out", required=True)
     ap.add_argument("--quick", action="store_true", help="10 epochs, 2 seeds")
     args = ap.parse_args(argv)
@@ -142,7 +163,10 @@ def main(argv: list[str] | None = None) -> int:
     world = load_world(args.map) if args.map else load_world()
     capture = capture_grid(world, np.random.default_rng([args.seed, 0]))
     views = choose_stored_views(
-        capture.poses[:, :2], N_VIEWS, np.random.default_rng([args.seed, 1])
+        capture.poses[:, :2],
+        N_VIEWS,
+        np.random.default_rng([args.seed, 1]),
+        include=doorway_poses(world, capture.poses[:, :2]) if args.doorway_views else None,
     )
     _log(
         f"{len(capture)} capture poses, {len(views)} stored views "
@@ -157,6 +181,12 @@ def main(argv: list[str] | None = None) -> int:
             feats[i] = extract_features(capture.panoramas[i])
         return feats[i]
 
+    cache_key = np.array([args.seed, len(capture), *views.tolist()], dtype=np.int64)
+    key_path = out / "posediff_cache.key.npy"
+    if cache_path.exists() and (
+        not key_path.exists() or not np.array_equal(np.load(key_path), cache_key)
+    ):
+        cache = MemoryPoseDiffCache()  # built for other views: start afresh
     pairs = [(s, v) for s in range(len(capture)) for v in range(len(views))]
     done = fill_cache(
         cache,
@@ -166,6 +196,7 @@ def main(argv: list[str] | None = None) -> int:
     )
     if done:
         cache.save(cache_path)
+        np.save(key_path, cache_key)
     _log(f"pose differences ready ({done} computed, {time.perf_counter() - t0:.1f} s)")
     quality = posediff_quality(capture, views, cache)
     vw = build_view_world(capture, views, cache.get, move=args.move)
@@ -177,6 +208,7 @@ def main(argv: list[str] | None = None) -> int:
         "seed": args.seed,
         "seeds": seeds,
         "move": args.move,
+        "doorway_views": bool(args.doorway_views),
         "params": params.__dict__,
         "n_views": len(views),
         "n_capture": len(capture),

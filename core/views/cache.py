@@ -27,6 +27,8 @@ _FIELDS = (
     "parallax",
     "at_view",
     "feasible",
+    "distance",
+    "geometry",
 )
 
 
@@ -71,7 +73,7 @@ class MemoryPoseDiffCache:
         cache = cls()
         with np.load(path) as data:
             keys = data["keys"]
-            cols = {f: data[f] for f in _FIELDS}
+            cols = {f: data[f] for f in _FIELDS if f in data.files}
         for e, (c, v) in enumerate(keys.tolist()):
             cache._data[(c, v)] = PoseDiff(
                 rotation=float(cols["rotation"][e]),
@@ -82,6 +84,8 @@ class MemoryPoseDiffCache:
                 parallax=float(cols["parallax"][e]),
                 at_view=bool(cols["at_view"][e]),
                 feasible=bool(cols["feasible"][e]),
+                distance=float(cols["distance"][e]) if "distance" in cols else float("nan"),
+                geometry=float(cols["geometry"][e]) if "geometry" in cols else 0.0,
             )
         return cache
 

@@ -22,7 +22,13 @@ from core.sim.camera import render_panorama
 from core.sim.lighting import Lighting
 from core.world.model import World
 
-__all__ = ["CaptureSet", "capture_grid", "choose_stored_views", "lattice_neighbors"]
+__all__ = [
+    "CaptureSet",
+    "capture_grid",
+    "choose_stored_views",
+    "doorway_poses",
+    "lattice_neighbors",
+]
 
 NEIGHBOR_RADIUS_M = 1.5
 """Grid poses at most this far apart (with a clear line between them) are neighbours:
@@ -115,17 +121,24 @@ def capture_grid(
     return CaptureSet(poses, panoramas, lattice_neighbors(world, xy), rooms)
 
 
-def choose_stored_views(xy: np.ndarray, n_views: int, rng: np.random.Generator) -> np.ndarray:
+def choose_stored_views(
+    xy: np.ndarray,
+    n_views: int,
+    rng: np.random.Generator,
+    include: np.ndarray | list[int] | None = None,
+) -> np.ndarray:
     """Spread ``n_views`` stored views over the capture positions by farthest-point sampling.
 
-    The first view is drawn at random; each next one is the capture position farthest from
-    all chosen so far (ties broken by the lowest index).
+    The views in ``include`` come first (a person walking the robot around stores a view in
+    every doorway); without them the first view is drawn at random. Each next one is the
+    capture position farthest from all chosen so far (ties broken by the lowest index).
 
     Args:
         xy: (N, 2) capture positions, metres (used only to spread the views, as a person
             walking the robot around would).
         n_views: how many to choose (at most N).
-        rng: draws the first view.
+        rng: draws the first view when ``include`` is empty.
+        include: capture indices that are always stored views.
 
     Returns:
         (n_views,) int64 capture indices, in the order chosen.
@@ -134,10 +147,28 @@ def choose_stored_views(xy: np.ndarray, n_views: int, rng: np.random.Generator) 
     n = len(xy)
     if not 0 < n_views <= n:
         raise ValueError(f"n_views must be in 1..{n}, got {n_views}")
-    chosen = [int(rng.integers(n))]
-    dist = np.linalg.norm(xy - xy[chosen[0]][None], axis=1)
+    chosen = list(dict.fromkeys(int(i) for i in (include if include is not None else [])))
+    if len(chosen) > n_views:
+        raise ValueError(f"{len(chosen)} included views exceed n_views={n_views}")
+    if not chosen:
+        chosen = [int(rng.integers(n))]
+    dist = np.min(np.linalg.norm(xy[None] - xy[chosen][:, None], axis=2), axis=0)
     while len(chosen) < n_views:
         nxt = int(np.argmax(dist))
         chosen.append(nxt)
         dist = np.minimum(dist, np.linalg.norm(xy - xy[nxt][None], axis=1))
     return np.array(chosen, dtype=np.int64)
+
+
+def doorway_poses(world: World, xy: np.ndarray) -> np.ndarray:
+    """Capture indices of the grid poses in the open doorways of ``world`` (one per door,
+    the nearest within 0.5 m of its centre)."""
+    xy = np.asarray(xy, dtype=np.float64)
+    out = []
+    for door in world.doors:
+        if not door.open:
+            continue
+        d = np.linalg.norm(xy - np.asarray(door.center, dtype=np.float64)[None], axis=1)
+        if d.min() <= 0.5:
+            out.append(int(np.argmin(d)))
+    return np.array(sorted(set(out)), dtype=np.int64)

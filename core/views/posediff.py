@@ -18,8 +18,22 @@ only calibration used):
 3. **Reliability.** The number of RANSAC inliers and their fraction. A pair is *feasible*
    (the current pose lies in the view's area X_i) when there are at least
    :data:`MIN_INLIERS` inliers making at least :data:`MIN_INLIER_FRACTION` of the informative
-   matches -- or when the panoramas are near-identical after rotation (the robot is at the
-   view: the direction is then undefined, NaN).
+   matches -- or when the matched features show no parallax (see 5).
+4. **Distance, from dense column ranges.** The floor is flat and every wall, door or can
+   stands on it, so in each column the *floor edge* (the first pixel above the image bottom
+   that is not its row's floor grey) lies ``v = f c / rho`` pixels below the horizon:
+   ``rho = f / v`` is the column's horizontal range in camera heights (the unit; its value
+   is never needed). The ranges make a 2-D outline of the visible floor. The stored view's
+   outline, turned by the rotation, is slid along the estimated direction over a score
+   field of the current outline (distance transform of the outline, minus a penalty inside
+   the floor seen as free): the best offset is the distance (:func:`distance_along`).
+5. **At the view.** Little parallax means either the poses coincide or only far features
+   matched (a corridor seen along its axis, whose floor outline also matches itself shifted
+   along it). Only near-identical panoramas (lighting-free profile correlation at least
+   :data:`AT_VIEW_SIMILARITY`) are at the view; other pairs without parallax are infeasible.
+   A pair with a direction is at the view when its distance is below
+   :data:`AT_VIEW_DISTANCE` and the panoramas are near-identical too (along a corridor
+   the outline fits best at no shift wherever the view is).
 
 A cheap rotation-invariant signature (the magnitudes of the first :data:`SIGNATURE_HARMONICS`
 Fourier coefficients of the column profiles) ranks the stored views for a scan; only the
@@ -27,15 +41,22 @@ best few are verified with features (:func:`scan`).
 
 Frames: ``direction`` is the bearing of the stored view's position seen from the current
 pose, in the current robot frame (radians, CCW from the heading); ``rotation`` is the stored
-view's heading minus the current heading (radians).
+view's heading minus the current heading (radians); ``distance`` is in camera heights.
+
+Tried and not kept (on the built-in map): registering the two outlines alone over all
+translations and rotations (corridors alias along their axis, rooms A and Lab are the same
+rectangle, and the appearance checks tried did not separate the false fits), and gating
+feasibility on the outline fit (:data:`GEOMETRY_GATE`; it removed more true pairs than
+false ones).
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, field, replace
 
 import cv2
 import numpy as np
+from scipy.ndimage import uniform_filter1d
 
 __all__ = [
     "INLIER_DEG",
@@ -43,10 +64,15 @@ __all__ = [
     "MIN_INLIER_FRACTION",
     "PanoramaFeatures",
     "PoseDiff",
+    "AT_VIEW_DISTANCE",
+    "AT_VIEW_SIMILARITY",
+    "column_ranges",
+    "distance_along",
     "StoredViewIndex",
     "extract_features",
     "match_features",
     "estimate_rotation",
+    "view_similarity",
     "pose_difference",
     "scan",
 ]
@@ -64,10 +90,40 @@ MIN_ROW_OFFSET_PX = 4.0
 MIN_PARALLAX = 0.06
 """A match is informative when ``|u_k - r u_i|`` (translation over distance) exceeds this."""
 INLIER_DEG = 12.0
-MIN_INLIERS = 20
+MIN_INLIERS = 24
 MIN_INLIER_FRACTION = 0.3
 AT_VIEW_PARALLAX = 0.03
 """Median ``|u_k - r u_i|`` below which the two poses are taken to coincide."""
+
+
+FLOOR_TOL = 0
+"""Grey levels within which a pixel counts as its row's floor colour. The captures are
+noise-free and the floor has one exact grey per row, while the skirting can come within
+2 levels of it; so exact equality."""
+RHO_MAX = 12.0
+"""Ranges beyond this (floor edge < ~9 px, +-6% per pixel) are not used."""
+CELL = 0.1
+"""Score-field cell, camera heights."""
+FIELD_HALF = 128
+"""The score field covers +-FIELD_HALF cells (+-12.8 camera heights) around the pose."""
+COARSE_TOL = 0.6
+FINE_TOL = 0.22
+FREE_MARGIN = 0.35
+CONFLICT_WEIGHT = 1.5
+SCALES = np.arange(0.3, 10.01, 0.1, dtype=np.float32)
+"""Distances (camera heights) tried along the estimated direction."""
+MIN_GEOMETRY = 0.3
+"""Fraction of the stored view's floor-outline points that must land on the current outline
+(at the best distance along the estimated direction) for a feasible pair."""
+MAX_CONFLICT = 0.1
+"""Most stored outline points allowed inside the current free floor, over the inliers."""
+GEOMETRY_GATE = False
+"""Whether the outline fit gates feasibility. Off: on the built-in map it rejected more
+true pairs than false ones (the free-floor test is noisy at door gaps and corners), so the
+distance is estimated but the feature test alone decides."""
+"""Most stored outline points allowed inside the current free floor, over the inliers."""
+AT_VIEW_DISTANCE = 0.5
+"""Estimated distance (camera heights) below which the robot is at the view."""
 
 _ORB = None
 
@@ -76,12 +132,12 @@ def _orb() -> cv2.ORB:
     global _ORB  # a stateless detector, created once; no random state
     if _ORB is None:
         _ORB = cv2.ORB_create(
-            nfeatures=700,
+            nfeatures=1000,
             scaleFactor=1.25,
-            nlevels=4,
+            nlevels=5,
             edgeThreshold=15,
             patchSize=15,
-            fastThreshold=4,
+            fastThreshold=3,
         )
     return _ORB
 
@@ -99,6 +155,11 @@ class PanoramaFeatures:
         descriptors: (F, 32) uint8 ORB descriptors.
         bits: (F, 256) float32 the descriptors' bits (Hamming distances by one matmul).
         popcount: (F,) float32 set bits per descriptor.
+        rho: (W,) float32 range per column from the floor edge (camera heights), NaN
+            where unknown.
+        points: (M, 2) float32 the floor outline in the robot frame (camera heights).
+        detail_fft: (W // 2 + 1,) complex128 real FFT of the high-passed, unit-norm mean
+            column profile: the place's fine structure with the slow lighting removed.
     """
 
     profile: np.ndarray
@@ -109,6 +170,16 @@ class PanoramaFeatures:
     descriptors: np.ndarray
     bits: np.ndarray
     popcount: np.ndarray
+    rho: np.ndarray
+    points: np.ndarray
+    detail_fft: np.ndarray | None = None
+    _fields: dict = field(default_factory=dict, compare=False, repr=False)
+
+    def fields(self) -> tuple[np.ndarray, np.ndarray]:
+        """(coarse, fine) score fields of the floor outline, built once."""
+        if "f" not in self._fields:
+            self._fields["f"] = _score_fields(self.rho)
+        return self._fields["f"]
 
 
 @dataclass(frozen=True)
@@ -125,6 +196,9 @@ class PoseDiff:
         parallax: median ``|u_k - r u_i|`` of the inliers (about distance over depth).
         at_view: the panoramas agree without parallax: the robot is at the view.
         feasible: the estimate is reliable (x_k lies in the view's area X_i).
+        distance: distance to the view along ``direction`` (camera heights) that best
+            lays the stored floor outline on the current one; NaN if unknown.
+        geometry: fraction of the stored outline on the current one at that distance.
     """
 
     rotation: float
@@ -135,6 +209,8 @@ class PoseDiff:
     parallax: float
     at_view: bool
     feasible: bool
+    distance: float = float("nan")
+    geometry: float = 0.0
 
 
 def _profiles(panorama: np.ndarray) -> np.ndarray:
@@ -143,6 +219,74 @@ def _profiles(panorama: np.ndarray) -> np.ndarray:
     prof -= prof.mean(axis=1, keepdims=True)
     prof /= np.linalg.norm(prof, axis=1, keepdims=True) + 1e-6
     return prof
+
+
+def column_ranges(panorama: np.ndarray, tol: int = FLOOR_TOL) -> np.ndarray:
+    """Range per column from the floor edge, camera heights; NaN where the floor's edge is
+    below the image (a near wall) or the range exceeds :data:`RHO_MAX`.
+
+    Args:
+        panorama: (120, 720) uint8 grey panorama.
+        tol: grey levels within which a pixel matches its row's floor colour.
+    """
+    half = HEIGHT // 2
+    low = panorama[half:].astype(np.int16)  # (60, W), row offsets 0.5 .. 59.5
+    idx = (np.arange(half, dtype=np.int64)[:, None] * 256 + low).ravel()
+    mode = np.bincount(idx, minlength=half * 256).reshape(half, 256).argmax(axis=1)
+    floor = np.abs(low - mode[:, None].astype(np.int16)) <= tol
+    nonfloor_up = ~floor[::-1]  # row 0 = image bottom
+    run = np.where(nonfloor_up.any(axis=0), np.argmax(nonfloor_up, axis=0), half)
+    v = (half - run).astype(np.float64)  # edge offset below the horizon, pixels
+    with np.errstate(divide="ignore"):
+        rho = FOCAL_PX / v
+    rho[(run == 0) | (v <= 0) | (rho > RHO_MAX)] = np.nan
+    return rho.astype(np.float32)
+
+
+_COS = np.cos(np.arange(WIDTH) * COLUMN_RAD)
+_SIN = np.sin(np.arange(WIDTH) * COLUMN_RAD)
+
+
+def _score_fields(rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Coarse and fine score fields of a scan on a (2F, 2F) grid of CELL-sized cells.
+
+    Score = closeness to the outline (1 on it, falling to 0 at the tolerance) minus
+    CONFLICT_WEIGHT where the cell lies more than FREE_MARGIN inside the seen free floor.
+    """
+    n = 2 * FIELD_HALF
+    ok = np.isfinite(rho)
+    occ = np.full((n, n), 255, np.uint8)
+    if ok.any():
+        px = np.rint(rho[ok] * _COS[ok] / CELL + FIELD_HALF).astype(np.int64)
+        py = np.rint(rho[ok] * _SIN[ok] / CELL + FIELD_HALF).astype(np.int64)
+        inside = (px >= 0) & (px < n) & (py >= 0) & (py < n)
+        occ[py[inside], px[inside]] = 0
+    dist = cv2.distanceTransform(occ, cv2.DIST_L2, 3) * CELL
+    # Free floor: the polygon through the outline; near-wall columns claim nothing.
+    r_free = np.where(ok, rho, 0.0)
+    poly = np.column_stack([r_free * _COS / CELL + FIELD_HALF, r_free * _SIN / CELL + FIELD_HALF])
+    free = np.zeros((n, n), np.uint8)
+    cv2.fillPoly(free, [np.rint(poly).astype(np.int32)], 255)
+    depth = cv2.distanceTransform(free, cv2.DIST_L2, 3) * CELL
+    conflict = (depth > FREE_MARGIN).astype(np.float32) * CONFLICT_WEIGHT
+    coarse = np.clip(1.0 - dist / COARSE_TOL, 0.0, None) - conflict
+    fine = np.clip(1.0 - (dist / FINE_TOL) ** 2, 0.0, None) - conflict
+    return coarse.astype(np.float32), fine.astype(np.float32)
+
+
+def _gather(fieldmap: np.ndarray, pts: np.ndarray, hyp: np.ndarray) -> np.ndarray:
+    """Score of each translation hypothesis: (H, 2) hyps, (M, 2) points -> (H, M) values."""
+    n = fieldmap.shape[0]
+    gx = np.rint((pts[None, :, 0] + hyp[:, None, 0]) * (1.0 / CELL) + FIELD_HALF).astype(np.intp)
+    gy = np.rint((pts[None, :, 1] + hyp[:, None, 1]) * (1.0 / CELL) + FIELD_HALF).astype(np.intp)
+    inside = (gx >= 0) & (gx < n) & (gy >= 0) & (gy < n)
+    flat = np.where(inside, gy * n + gx, 0)
+    return np.where(inside, fieldmap.ravel()[flat], 0.0)
+
+
+def _rotate(pts: np.ndarray, rot: float) -> np.ndarray:
+    c, s = np.cos(rot), np.sin(rot)
+    return (pts @ np.array([[c, s], [-s, c]], dtype=np.float32)).astype(np.float32)
 
 
 def extract_features(panorama: np.ndarray) -> PanoramaFeatures:
@@ -163,9 +307,37 @@ def extract_features(panorama: np.ndarray) -> PanoramaFeatures:
         keep = (cols >= 0) & (cols < WIDTH)
         cols, rows, desc = cols[keep], pts[keep, 1] + 0.5 - HEIGHT / 2.0, desc[keep]
     bits = np.unpackbits(desc, axis=1).astype(np.float32)
+    rho = column_ranges(panorama)
+    ok = np.isfinite(rho)
+    pts = np.column_stack([rho[ok] * _COS[ok], rho[ok] * _SIN[ok]]).astype(np.float32)
     return PanoramaFeatures(
-        prof.astype(np.float32), fft, mag, cols, rows, desc, bits, bits.sum(axis=1)
+        prof.astype(np.float32), fft, mag, cols, rows, desc, bits, bits.sum(axis=1), rho, pts,
+        _detail_fft(panorama),
     )
+
+
+DETAIL_WINDOW = 61
+"""Columns (about 30 degrees) of the moving average removed from the profile: lighting
+varies slowly across the panorama and between runs, a place's edges do not."""
+
+
+def _detail_fft(panorama: np.ndarray) -> np.ndarray:
+    profile = panorama.mean(axis=0, dtype=np.float64)
+    detail = profile - uniform_filter1d(profile, DETAIL_WINDOW, mode="wrap")
+    detail /= np.linalg.norm(detail) + 1e-9
+    return np.fft.rfft(detail)
+
+
+def view_similarity(view: PanoramaFeatures, current: PanoramaFeatures) -> float:
+    """Peak circular correlation of the two lighting-free profiles, in [-1, 1].
+
+    The same place under another run's lighting scores about 0.87-0.99 on the built-in
+    map; places 1 m apart score below 0.73 (99th percentile).
+    """
+    if view.detail_fft is None or current.detail_fft is None:
+        return estimate_rotation(view, current)[1]
+    corr = np.fft.irfft(np.conj(view.detail_fft) * current.detail_fft, n=WIDTH)
+    return float(corr.max())
 
 
 def estimate_rotation(view: PanoramaFeatures, current: PanoramaFeatures) -> tuple[float, float]:
@@ -190,11 +362,32 @@ MAX_HAMMING = 64
 
 
 def match_features(a: PanoramaFeatures, b: PanoramaFeatures) -> tuple[np.ndarray, np.ndarray]:
-    """Cross-checked nearest-neighbour matches by Hamming distance (one float32 matmul).
+    """Cross-checked nearest-neighbour matches by Hamming distance (OpenCV's brute-force
+    matcher with native popcounts; :func:`match_features_matmul` is the numpy equivalent).
 
     Returns:
         (indices into ``a``, indices into ``b``), int64, equal lengths.
     """
+    if len(a.descriptors) == 0 or len(b.descriptors) == 0:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    found = _BF.match(a.descriptors, b.descriptors)
+    if not found:
+        return np.zeros(0, np.int64), np.zeros(0, np.int64)
+    qa = np.array([m.queryIdx for m in found], dtype=np.int64)
+    tb = np.array([m.trainIdx for m in found], dtype=np.int64)
+    dd = np.array([m.distance for m in found])
+    keep = dd <= MAX_HAMMING
+    order = np.argsort(qa[keep], kind="stable")
+    return qa[keep][order], tb[keep][order]
+
+
+_BF = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
+
+
+def match_features_matmul(
+    a: PanoramaFeatures, b: PanoramaFeatures
+) -> tuple[np.ndarray, np.ndarray]:
+    """:func:`match_features` by one float32 matmul of the descriptor bits (reference)."""
     dist = a.popcount[:, None] + b.popcount[None, :] - 2.0 * (a.bits @ b.bits.T)
     ab = np.argmin(dist, axis=1)
     ba = np.argmin(dist, axis=0)
@@ -301,6 +494,41 @@ def _direction_given_rotation(
     )
 
 
+def distance_along(
+    view: PanoramaFeatures, current: PanoramaFeatures, rotation: float, direction: float
+) -> tuple[float, float, float]:
+    """Slide the stored view's floor outline (turned by ``rotation``) along ``direction``
+    over the current one: the distance that fits best and how well it fits.
+
+    Returns:
+        (distance in camera heights, fraction of the stored outline points on the current
+        outline, points inside the current free floor over those on it); (NaN, 0, inf)
+        when either outline is empty.
+    """
+    if len(view.points) < 8 or len(current.points) < 8 or not np.isfinite(direction):
+        return float("nan"), 0.0, float("inf")
+    coarse, fine = current.fields()
+    pts = _rotate(view.points, rotation)
+    unit = np.array([np.cos(direction), np.sin(direction)], dtype=np.float32)
+    hyps = SCALES[:, None] * unit[None]
+    score = _gather(coarse, pts[::3], hyps).sum(axis=1)
+    j = int(np.argmax(score))
+    lo = max(float(SCALES[j]) - 0.15, 0.0)
+    fine_s = np.arange(lo, float(SCALES[j]) + 0.151, 0.025, dtype=np.float32)
+    vals = _gather(fine, pts, fine_s[:, None] * unit[None])
+    k = int(np.argmax(vals.sum(axis=1)))
+    inl = int((vals[k] > 0.0).sum())
+    conflict = int((vals[k] < -0.5).sum())
+    return float(fine_s[k]), inl / len(pts), conflict / max(inl, 1)
+
+
+AT_VIEW_SIMILARITY = 0.85
+""":func:`view_similarity` above which a pair without parallax is at the view. The raw
+column profiles are not used for this: another run's lighting alone takes them from 0.99
+to 0.83 at the same pose (doorways worst), while 1 m away the lighting-free profiles
+already fall below 0.73."""
+
+
 def pose_difference(
     view: PanoramaFeatures,
     current: PanoramaFeatures,
@@ -343,7 +571,36 @@ def pose_difference(
         est = _direction_given_rotation(rot, col_k, col_i, v_k, v_i, min_inliers, min_fraction)
         if (est.feasible, est.inliers) > (best.feasible, best.inliers):
             best = est
-    return best
+    return _with_geometry(view, current, best)
+
+
+def _with_geometry(view: PanoramaFeatures, current: PanoramaFeatures, est: PoseDiff) -> PoseDiff:
+    """Add the distance along the direction; the pair stays feasible only where the floor
+    outlines agree there (:data:`MIN_GEOMETRY`, :data:`MAX_CONFLICT`)."""
+    if not est.feasible:
+        return est
+    if est.at_view:
+        # Little parallax: at the view -- or only far features matched (a corridor seen
+        # along its axis; its floor outline matches itself shifted along it, so the outline
+        # cannot tell). Only near-identical panoramas count as being at the view.
+        if view_similarity(view, current) >= AT_VIEW_SIMILARITY:
+            return replace(est, distance=0.0, geometry=1.0)
+        return replace(est, feasible=False, at_view=False)
+    dist, geo, conflict = distance_along(view, current, est.rotation, est.direction)
+    ok = not GEOMETRY_GATE or (geo >= MIN_GEOMETRY and conflict <= MAX_CONFLICT)
+    at = bool(
+        ok
+        and dist < AT_VIEW_DISTANCE
+        and view_similarity(view, current) >= AT_VIEW_SIMILARITY
+    )
+    return replace(
+        est,
+        distance=dist,
+        geometry=geo,
+        feasible=bool(ok),
+        at_view=at,
+        direction=float("nan") if at else est.direction,
+    )
 
 
 @dataclass(frozen=True)

@@ -1,0 +1,65 @@
+"""The homing controller on a hand-made line of views (no images)."""
+
+from __future__ import annotations
+
+import numpy as np
+
+from core.views.capture import CaptureSet, choose_stored_views
+from core.views.training import Robots, ViewWorld, controller_targets, greedy_success
+
+
+def _line_world(n: int = 7) -> ViewWorld:
+    """Poses 0..n-1 on a line, views at poses 0, 3 and 6; each view feasible within 3 poses,
+    ``at_view`` on its own pose; one step moves one pose towards the view."""
+    xy = np.column_stack([np.arange(n, dtype=float), np.zeros(n)])
+    poses = np.column_stack([xy, np.zeros(n)])
+    nb = np.array([[i - 1 if i > 0 else -1, i + 1 if i < n - 1 else -1] for i in range(n)])
+    cap = CaptureSet(poses, np.zeros((n, 120, 720), np.uint8), nb, ("",) * n)
+    views = np.array([0, 3, 6])
+    feas = np.abs(np.arange(n)[:, None] - views[None]) <= 3
+    at = np.arange(n)[:, None] == views[None]
+    move = np.clip(np.arange(n)[:, None] + np.sign(views[None] - np.arange(n)[:, None]), 0, n - 1)
+    move = np.where(at, np.arange(n)[:, None], move)
+    return ViewWorld(cap, views, tuple(np.flatnonzero(r) for r in feas), feas, move, at)
+
+
+def test_homes_until_at_view_then_moves_on():
+    world = _line_world()
+    values = np.array([0.0, 1.0, 2.0])  # view 2 (pose 6) is best but infeasible from 0
+    robots = Robots.start(np.array([0]), 3)
+
+    def pick(rows, cand):
+        return np.argmax(np.where(cand, values[None], -np.inf), axis=1)
+
+    path = [0]
+    for _ in range(8):
+        tgt = controller_targets(world, robots, pick)
+        robots.pose = world.move[robots.pose, tgt]
+        path.append(int(robots.pose[0]))
+    # to view 1 (pose 3), which is then reached and not re-picked: on to view 2 (pose 6);
+    # there every feasible view has been reached, the memory starts afresh and view 1 is
+    # the only one left
+    assert path == [0, 1, 2, 3, 4, 5, 6, 5, 4]
+
+
+def test_greedy_success_line():
+    world = _line_world()
+    dest = np.zeros(7, dtype=bool)
+    dest[6] = True
+    assert greedy_success(world, np.array([0.0, 1.0, 2.0]), dest) == 1.0
+    # with no feasible view anywhere the robots stay put: only the goal pose succeeds
+    blind = ViewWorld(
+        world.capture,
+        world.views,
+        tuple(np.zeros(0, np.int64) for _ in range(7)),
+        np.zeros((7, 3), dtype=bool),
+        world.move,
+        np.zeros((7, 3), dtype=bool),
+    )
+    assert np.isclose(greedy_success(blind, np.array([0.0, 1.0, 2.0]), dest), 1 / 7)
+
+
+def test_choose_stored_views_includes_doorways():
+    xy = np.column_stack([np.arange(20, dtype=float), np.zeros(20)])
+    chosen = choose_stored_views(xy, 5, np.random.default_rng(0), include=[7, 12])
+    assert list(chosen[:2]) == [7, 12] and len(set(chosen.tolist())) == 5
