@@ -35,6 +35,7 @@ from typing import Any
 
 import numpy as np
 
+from core.sim.camera import render_camera, render_panorama
 from core.sim.lighting import Lighting
 from core.sim.robot import (
     Drive,
@@ -117,14 +118,10 @@ class PavlovSim:
 
     def render_camera(self) -> np.ndarray:
         """The colour camera image at the true pose, (100, 100, 3) uint8 RGB."""
-        from core.sim.camera import render_camera
-
         return render_camera(self.world, self.true_pose, self.lighting)
 
     def render_panorama(self) -> np.ndarray:
         """The panoramic grey image at the true pose, (120, 720) uint8."""
-        from core.sim.camera import render_panorama
-
         return render_panorama(self.world, self.true_pose, self.lighting)
 
     def _sample_lighting(self) -> Lighting:
