@@ -8,12 +8,14 @@ Writes ``docs/screenshot.png`` once the scene is drawn.
 
 from __future__ import annotations
 
+import contextlib
 import os
 import socket
 import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
+from typing import Any
 
 import httpx
 import pytest
@@ -96,10 +98,11 @@ def _wait_for_scene(frame, timeout_ms: int) -> None:
     )
 
 
-def test_label_the_live_grid_in_the_browser(app_url: str, tmp_path: Path) -> None:
-    from playwright.sync_api import expect, sync_playwright
+@contextlib.contextmanager
+def chromium_page(tmp_path: Path) -> Iterator[Any]:
+    """A page in Debian's Chromium (headless, fresh profile, 1440x900), closed afterwards."""
+    from playwright.sync_api import sync_playwright
 
-    chosen = {"front": "door", "left": "wall", "back": "opening", "right": "undefined"}
     with sync_playwright() as playwright:
         context = playwright.chromium.launch_persistent_context(
             str(tmp_path / "chromium-profile"),
@@ -109,41 +112,48 @@ def test_label_the_live_grid_in_the_browser(app_url: str, tmp_path: Path) -> Non
             viewport={"width": 1440, "height": 900},
         )
         try:
-            page = context.pages[0] if context.pages else context.new_page()
-            page.goto(f"{app_url}/")
-            scene = page.frame_locator("#viser")
-            capture = scene.get_by_role("button", name="Capture")
-            expect(capture).to_be_visible(timeout=SCENE_TIMEOUT_MS)
-            viser_frame = page.frame(url=lambda url: "/viser/" in url)
-            assert viser_frame is not None, "the viser iframe did not load"
-            _wait_for_scene(viser_frame, SCENE_TIMEOUT_MS)
-            expect(page.locator("#health")).to_have_text("live", timeout=10_000)
-            expect(page.locator("#f-front")).not_to_have_text("–", timeout=10_000)
-
-            capture.click()
-            expect(scene.get_by_text("Captured", exact=False).first).to_be_visible(timeout=30_000)
-            for direction, feature in chosen.items():
-                _choose(scene, direction.capitalize(), feature)
-            save = scene.get_by_role("button", name="Save")
-            expect(save).to_be_enabled(timeout=30_000)
-            save.click()
-            expect(scene.get_by_text("Saved grid #", exact=False)).to_be_visible(timeout=30_000)
-
-            # For the picture: let the robot wander a while, with its trails and cones.
-            scene.get_by_text("Wander", exact=True).click()
-            expect(page.locator("#mode")).to_have_text("wander", timeout=30_000)
-            start = int(page.locator("#step").inner_text())
-            page.wait_for_function(
-                "(n) => Number(document.getElementById('step').textContent) >= n",
-                arg=start + 60,
-                timeout=60_000,
-            )
-            _dismiss_software_rendering_notice(scene)
-            _wait_for_scene(viser_frame, SCENE_TIMEOUT_MS)
-            SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
-            page.screenshot(path=str(SCREENSHOT))
+            yield context.pages[0] if context.pages else context.new_page()
         finally:
             context.close()
+
+
+def test_label_the_live_grid_in_the_browser(app_url: str, tmp_path: Path) -> None:
+    from playwright.sync_api import expect
+
+    chosen = {"front": "door", "left": "wall", "back": "opening", "right": "undefined"}
+    with chromium_page(tmp_path) as page:
+        page.goto(f"{app_url}/")
+        scene = page.frame_locator("#viser")
+        capture = scene.get_by_role("button", name="Capture")
+        expect(capture).to_be_visible(timeout=SCENE_TIMEOUT_MS)
+        viser_frame = page.frame(url=lambda url: "/viser/" in url)
+        assert viser_frame is not None, "the viser iframe did not load"
+        _wait_for_scene(viser_frame, SCENE_TIMEOUT_MS)
+        expect(page.locator("#health")).to_have_text("live", timeout=10_000)
+        expect(page.locator("#f-front")).not_to_have_text("–", timeout=10_000)
+
+        capture.click()
+        expect(scene.get_by_text("Captured", exact=False).first).to_be_visible(timeout=30_000)
+        for direction, feature in chosen.items():
+            _choose(scene, direction.capitalize(), feature)
+        save = scene.get_by_role("button", name="Save")
+        expect(save).to_be_enabled(timeout=30_000)
+        save.click()
+        expect(scene.get_by_text("Saved grid #", exact=False)).to_be_visible(timeout=30_000)
+
+        # For the picture: let the robot wander a while, with its trails and cones.
+        scene.get_by_text("Wander", exact=True).click()
+        expect(page.locator("#mode")).to_have_text("wander", timeout=30_000)
+        start = int(page.locator("#step").inner_text())
+        page.wait_for_function(
+            "(n) => Number(document.getElementById('step').textContent) >= n",
+            arg=start + 60,
+            timeout=60_000,
+        )
+        _dismiss_software_rendering_notice(scene)
+        _wait_for_scene(viser_frame, SCENE_TIMEOUT_MS)
+        SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
+        page.screenshot(path=str(SCREENSHOT))
 
     page_of_grids = httpx.get(f"{app_url}/api/grids", params={"labelled": True}).json()
     assert page_of_grids["total"] == 1

@@ -17,12 +17,11 @@ import httpx
 import pytest
 
 from tests.test_browser import (
-    CHROMIUM,
-    CHROMIUM_ARGS,
     SCENE_TIMEOUT_MS,
     _free_port,
     _require_chromium,
     _wait_for_scene,
+    chromium_page,
 )
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
@@ -57,7 +56,7 @@ def running_app(tmp_path: Path) -> Iterator[tuple[str, object]]:
 
 
 def test_reward_in_the_browser_changes_the_value(running_app, tmp_path: Path) -> None:
-    from playwright.sync_api import expect, sync_playwright
+    from playwright.sync_api import expect
 
     url, app = running_app
     teaching = app.state.teaching
@@ -65,40 +64,27 @@ def test_reward_in_the_browser_changes_the_value(running_app, tmp_path: Path) ->
     pose = teaching.views().poses[0].copy()
     app.state.live.call(lambda s: setattr(s.sim, "true_pose", pose))
 
-    with sync_playwright() as playwright:
-        context = playwright.chromium.launch_persistent_context(
-            str(tmp_path / "chromium-profile"),
-            executable_path=str(CHROMIUM),
-            headless=True,
-            args=CHROMIUM_ARGS,
-            viewport={"width": 1440, "height": 900},
-        )
-        try:
-            page = context.pages[0] if context.pages else context.new_page()
-            page.goto(f"{url}/")
-            scene = page.frame_locator("#viser")
-            create = scene.get_by_role("button", name="Create")
-            expect(create).to_be_visible(timeout=SCENE_TIMEOUT_MS)
-            viser_frame = page.frame(url=lambda u: "/viser/" in u)
-            assert viser_frame is not None, "the viser iframe did not load"
-            _wait_for_scene(viser_frame, SCENE_TIMEOUT_MS)
+    with chromium_page(tmp_path) as page:
+        page.goto(f"{url}/")
+        scene = page.frame_locator("#viser")
+        create = scene.get_by_role("button", name="Create")
+        expect(create).to_be_visible(timeout=SCENE_TIMEOUT_MS)
+        viser_frame = page.frame(url=lambda u: "/viser/" in u)
+        assert viser_frame is not None, "the viser iframe did not load"
+        _wait_for_scene(viser_frame, SCENE_TIMEOUT_MS)
 
-            # viser's text label points at another id than its input: find it by its row.
-            label = scene.locator("label", has_text=re.compile(r"^New task$"))
-            new_task = scene.locator(".mantine-Flex-root").filter(has=label).locator("input")
-            new_task.first.fill(TASK)
-            _wait_until(lambda: str(app.state.scene.teach.new_task.value) == TASK)
-            create.click()
-            expect(scene.get_by_text(f"Created task {TASK}", exact=False)).to_be_visible(
-                timeout=30_000
-            )
-            before = _value_of_view_0(url)
-            assert abs(before) <= 1e-7
+        # viser's text label points at another id than its input: find it by its row.
+        label = scene.locator("label", has_text=re.compile(r"^New task$"))
+        new_task = scene.locator(".mantine-Flex-root").filter(has=label).locator("input")
+        new_task.first.fill(TASK)
+        _wait_until(lambda: str(app.state.scene.teach.new_task.value) == TASK)
+        create.click()
+        expect(scene.get_by_text(f"Created task {TASK}", exact=False)).to_be_visible(timeout=30_000)
+        before = _value_of_view_0(url)
+        assert abs(before) <= 1e-7
 
-            scene.get_by_role("button", name="Reward").click()
-            expect(scene.get_by_text("view(s) updated", exact=False)).to_be_visible(timeout=30_000)
-        finally:
-            context.close()
+        scene.get_by_role("button", name="Reward").click()
+        expect(scene.get_by_text("view(s) updated", exact=False)).to_be_visible(timeout=30_000)
 
     after = _value_of_view_0(url)
     assert after == pytest.approx(0.1 * before + 0.9 * 1.0, abs=1e-6)  # terminal TD step, r=1
