@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 
 from core.labels import FEATURE_INDEX
+from core.nav.belief import entropy
 from core.nav.executor import ActionExecutor, estimate_action_model, estimate_odometry_scale
 from core.nav.map_model import pose_offsets, state_poses, world_model
 from core.nav.navigator import Navigator, calibrate_observations, default_observation_model
@@ -100,3 +101,15 @@ def test_short_table1_navigation_with_pose_spread(world):
     result = navigator.run_route([goal], max_actions=30)
     assert result.success
     assert result.localization_accuracy > 0.7
+
+
+def test_an_unknown_start_begins_uniform_and_observations_localise(world, model):
+    navigator = Navigator(world, model, mode="pomdp", observations="oracle", seed=1)
+    untouched = navigator.run_route([0], max_actions=0, initial_belief="uniform")
+    assert not untouched.success
+    np.testing.assert_allclose(navigator.belief, 1.0 / model.n_states)
+    goal = world.nodes.landmarks["3"]
+    navigator.run_route([goal], max_actions=30, initial_belief="uniform")
+    assert entropy(navigator.belief) < np.log2(model.n_states) - 4  # it has localised
+    with pytest.raises(ValueError, match="initial_belief"):
+        navigator.run_route([goal], initial_belief="somewhere")

@@ -196,6 +196,12 @@ def main(argv: list[str]) -> int:
     parser.add_argument("--seeds", type=int, default=10)
     parser.add_argument("--laps", type=int, default=3)
     parser.add_argument("--quick", action="store_true", help="2 seeds, 1 lap, small estimate")
+    parser.add_argument(
+        "--initial-belief",
+        choices=("start", "uniform"),
+        default="start",
+        help="uniform: the robot starts not knowing where it is (observations must localise it)",
+    )
     args = parser.parse_args(argv)
     seeds, laps, trials = (2, 1, 60) if args.quick else (args.seeds, args.laps, 400)
     world = load_world(args.map) if args.map else load_world()
@@ -258,7 +264,9 @@ def main(argv: list[str]) -> int:
             except (OSError, ValueError) as error:
                 print(f"error: {error}", file=sys.stderr)
                 return 2
-            result = navigator.run_route(route, max_actions=220 * laps)
+            result = navigator.run_route(
+                route, max_actions=220 * laps, initial_belief=args.initial_belief
+            )
             runs[mode].append(result)
             print(
                 f"seed {seed} {mode}: success={result.success} "
@@ -268,6 +276,7 @@ def main(argv: list[str]) -> int:
     results = {
         "seeds": seeds,
         "laps": laps,
+        "initial_belief": args.initial_belief,
         "observations": args.observations,
         "observation_model": args.observation_model,
         "confusion_used": ObservationModel.from_confusion(

@@ -223,6 +223,7 @@ class Navigator:
         max_actions: int = 600,
         arrival_tolerance_m: float = 0.6,
         record: bool = True,
+        initial_belief: str = "start",
     ) -> RouteResult:
         """Visit the goal nodes in order; success when every declared arrival is real.
 
@@ -233,13 +234,21 @@ class Navigator:
             max_actions: the run fails if the route is not done after this many actions.
             arrival_tolerance_m: a declared arrival counts when the true position is
                 this close to the goal node.
+            initial_belief: ``"start"`` (concentrated on the start, as above) or
+                ``"uniform"`` (the robot does not know where it is: only observations
+                can localise it; the odometry-only baseline is not affected).
         """
+        if initial_belief not in ("start", "uniform"):
+            raise ValueError(f"initial_belief must be 'start' or 'uniform', got {initial_belief!r}")
         obs, info = self.sim.reset(seed=self.seed, options={"start": start})
         self.features.reset()
         executor = ActionExecutor(self.sim, obs, self.executor_config, self.features.on_step)
         n = self.model.n_states
-        self.belief = np.full(n, 0.01 / n)
-        self.belief[true_state(self.model, obs["odometry"])] += 0.99
+        if initial_belief == "uniform":
+            self.belief = np.full(n, 1.0 / n)
+        else:
+            self.belief = np.full(n, 0.01 / n)
+            self.belief[true_state(self.model, obs["odometry"])] += 0.99
         self._looks, self._look_base = [], None
         result = RouteResult(success=False, arrivals=[])
         policies = {g: policy(self.model, g) for g in set(route)}
