@@ -51,9 +51,11 @@ from storage.models import CAMERA_LABELS, FINISHED_STATUSES, TrainingRun
 from storage.repositories import (
     add_trained_model,
     add_training_epoch,
+    add_training_run,
     claim_next_training_run,
     finish_training_run,
     get_training_run,
+    labelled_example_ids,
     load_camera_dataset,
     load_grid_dataset,
     promoted_model,
@@ -469,6 +471,43 @@ class JobRunner:
             event = {"type": "status", "run_id": run_id, "status": "failed", "error": message,
                      "epochs_run": None, "best_val_accuracy": None, "model_id": None}  # fmt: skip
         self._publish(run_id, event)
+
+
+class TooFewExamples(ValueError):
+    """A job was asked for with fewer than :data:`MIN_EXAMPLES` labelled examples."""
+
+
+def queue_job(
+    sessions: sessionmaker[Session],
+    runner: JobRunner,
+    kind: str,
+    config: TrainConfig,
+    example_ids: Sequence[int] | None = None,
+    summarize: Callable[[TrainingRun], Any] = lambda run: run.id,
+) -> Any:
+    """Store a queued run on the labelled examples (all when ``example_ids`` is None) and hand
+    it to the runner; returns ``summarize(run)``, made inside the storing transaction.
+
+    Raises:
+        NotFound: an id in ``example_ids`` names no example.
+        TooFewExamples: fewer than :data:`MIN_EXAMPLES` labelled examples.
+    """
+    # Two transactions, the reading one first: on SQLite a transaction that reads and then
+    # writes fails with "database is locked" if the worker commits an epoch in between.
+    with transaction(sessions) as session:
+        ids = labelled_example_ids(session=session, kind=kind, ids=example_ids)
+    if len(ids) < MIN_EXAMPLES:
+        examples = "grid" if kind == "features" else "camera"
+        raise TooFewExamples(
+            f"a {kind} job needs at least {MIN_EXAMPLES} labelled {examples} examples, "
+            f"{'found' if example_ids is None else 'was given'} {len(ids)}; label some first"
+        )
+    with transaction(sessions) as session:
+        run = add_training_run(session=session, kind=kind, config=config.to_dict(),
+                               example_ids=ids)  # fmt: skip
+        run_id, summary = run.id, summarize(run)
+    runner.submit(run_id)  # committed: the worker will see the row
+    return summary
 
 
 def is_finished(status: str) -> bool:

@@ -43,8 +43,10 @@ class Controller(Protocol):
     or None when it is done (the session then goes back to manual and stops).
     """
 
-    def act(self, session: LiveSession, obs: dict[str, np.ndarray]) -> tuple[float, float] | None:
-        ...
+    def act(
+        self, session: LiveSession, obs: dict[str, np.ndarray]
+    ) -> tuple[float, float] | None: ...
+
 
 MAX_SPEED = 0.6
 """m/s: the largest forward speed a command may ask for (the robot's limit)."""

@@ -16,19 +16,17 @@ from sqlalchemy.orm import Session, sessionmaker
 from torch import nn
 
 from server.jobs import (
-    MIN_EXAMPLES,
     JobRunner,
     current_detector,
     detector_state_name,
     job_config,
     load_detector,
+    queue_job,
 )
 from server.schemas import JobConfigIn
 from storage.db import transaction
 from storage.repositories import (
-    add_training_run,
     get_training_run,
-    labelled_example_ids,
     promote_model,
 )
 
@@ -53,20 +51,7 @@ class SceneServices:
             first = error.errors()[0]
             field = ".".join(str(p) for p in first["loc"])
             raise ValueError(f"config.{field}: {first['msg']}") from None
-        config = job_config(kind, checked)
-        with transaction(self.sessions) as session:
-            ids = labelled_example_ids(session=session, kind=kind)
-        if len(ids) < MIN_EXAMPLES:
-            raise ValueError(
-                f"a {kind} job needs at least {MIN_EXAMPLES} labelled examples, found "
-                f"{len(ids)}: label some first"
-            )
-        with transaction(self.sessions) as session:
-            run_id = add_training_run(
-                session=session, kind=kind, config=config.to_dict(), example_ids=ids
-            ).id
-        self.runner.submit(run_id)
-        return run_id
+        return queue_job(self.sessions, self.runner, kind, job_config(kind, checked))
 
     def job_status(self, run_id: int) -> dict[str, Any]:
         """Status, per-epoch curve, error and model id of a run."""

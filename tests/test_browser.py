@@ -56,16 +56,22 @@ def _free_port() -> int:
 def app_url(tmp_path: Path) -> Iterator[str]:
     """The full app (database, live session, viser scene) under uvicorn on a free port."""
     _require_chromium()
-    import uvicorn
 
     from server.app import create_app
     from server.settings import Settings
 
     port = _free_port()
     settings = Settings(db_url=f"sqlite:///{tmp_path / 'pavlov.db'}", port=port, viser=True)
-    server = uvicorn.Server(
-        uvicorn.Config(create_app(settings), host="127.0.0.1", port=port, log_level="warning")
-    )
+    with serve_in_thread(create_app(settings), port) as url:
+        yield url
+
+
+@contextlib.contextmanager
+def serve_in_thread(app: Any, port: int) -> Iterator[str]:
+    """Run ``app`` under uvicorn on a daemon thread at 127.0.0.1:port; yield its URL."""
+    import uvicorn
+
+    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
     thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
     thread.start()
     deadline = time.monotonic() + 60

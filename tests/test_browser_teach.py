@@ -8,7 +8,6 @@ Skips without it, except on CI (``CI=true``), where a missing browser is a failu
 from __future__ import annotations
 
 import re
-import threading
 import time
 from collections.abc import Iterator
 from pathlib import Path
@@ -22,6 +21,7 @@ from tests.test_browser import (
     _require_chromium,
     _wait_for_scene,
     chromium_page,
+    serve_in_thread,
 )
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
@@ -33,26 +33,14 @@ TASK = "Room A"
 def running_app(tmp_path: Path) -> Iterator[tuple[str, object]]:
     """The full app under uvicorn on a free port, and the app object (for its live session)."""
     _require_chromium()
-    import uvicorn
 
     from server.app import create_app
     from server.settings import Settings
 
     port = _free_port()
     app = create_app(Settings(db_url=f"sqlite:///{tmp_path / 'pavlov.db'}", port=port))
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 60
-    while not server.started:
-        if not thread.is_alive() or time.monotonic() > deadline:
-            pytest.fail("the app did not start")
-        time.sleep(0.05)
-    try:
-        yield f"http://127.0.0.1:{port}", app
-    finally:
-        server.should_exit = True
-        thread.join(timeout=15)
+    with serve_in_thread(app, port) as url:
+        yield url, app
 
 
 def test_reward_in_the_browser_changes_the_value(running_app, tmp_path: Path) -> None:

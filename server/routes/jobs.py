@@ -19,17 +19,22 @@ from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
 
 from server.deps import SessionDep
-from server.jobs import MIN_EXAMPLES, JobRunnerDep, is_finished, job_config, status_event
+from server.jobs import (
+    JobRunnerDep,
+    TooFewExamples,
+    is_finished,
+    job_config,
+    queue_job,
+    status_event,
+)
 from server.schemas import EpochOut, JobCreate, JobDetailOut, JobOut, JobPage
 from storage.db import transaction
 from storage.errors import NotFound
 from storage.models import TrainingRun
 from storage.repositories import (
     MAX_PAGE,
-    add_training_run,
     cancel_queued_run,
     get_training_run,
-    labelled_example_ids,
     list_training_epochs,
     list_training_runs,
 )
@@ -51,35 +56,14 @@ def create_job(body: JobCreate, request: Request, runner: JobRunnerDep) -> JobOu
     except (TypeError, ValueError, ValidationError) as error:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, _config_message(error)) from None
     sessions: sessionmaker[Session] = request.app.state.sessions
-    # Two transactions, the reading one first: on SQLite a transaction that reads and then
-    # writes fails with "database is locked" if the worker commits an epoch in between.
-    with transaction(sessions) as session:
-        ids = _labelled_ids_or_error(session, body)
-    with transaction(sessions) as session:
-        run = add_training_run(session=session, kind=body.kind, config=config.to_dict(),
-                               example_ids=ids)  # fmt: skip
-        summary = job_summary(run)
-    runner.submit(run.id)  # committed: the worker will see the row
-    return summary
-
-
-def _labelled_ids_or_error(session: Session, body: JobCreate) -> list[int]:
-    """The labelled example ids the job will use; 422 for an unknown id, 409 for too few."""
     try:
-        ids = labelled_example_ids(session=session, kind=body.kind, ids=body.example_ids)
+        return queue_job(sessions, runner, body.kind, config, body.example_ids, job_summary)
     except NotFound as error:
         what = error.table.removesuffix("s").replace("_", " ")
         detail = f"example_ids: no {what} with id {error.row_id}"
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail) from None
-    if len(ids) < MIN_EXAMPLES:
-        examples = "grid" if body.kind == "features" else "camera"
-        raise HTTPException(
-            status.HTTP_409_CONFLICT,
-            f"a {body.kind} job needs at least {MIN_EXAMPLES} labelled {examples} examples, "
-            f"{'found' if body.example_ids is None else 'was given'} {len(ids)}; "
-            "label some first",
-        )
-    return ids
+    except TooFewExamples as error:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
 
 
 @router.get("", response_model=JobPage)

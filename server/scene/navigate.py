@@ -15,7 +15,6 @@ Every callback only queues a command (:meth:`LiveSession.submit`) that calls
 
 from __future__ import annotations
 
-import logging
 from collections.abc import Callable
 from typing import Any
 
@@ -28,8 +27,6 @@ from server.live import LiveSession, LiveState
 from server.navigation import NAVIGATION, RECYCLE
 from server.scene.belief import BeliefView
 from server.scene.world import node_name
-
-log = logging.getLogger(__name__)
 
 GetDetector = Callable[[], "nn.Module | None"]
 CLICK_MAX_M = 0.75
@@ -87,7 +84,8 @@ class NavigatePanel:
 
     def go_to(self, node: int) -> None:
         """Queue a navigation to ``node`` (with the live detector, if one is promoted)."""
-        detector = self._detector()
+        # The adapter hands in its own guarded reader, which logs and returns None on error.
+        detector = self._get_detector() if self._get_detector is not None else None
         self._live.submit(lambda s: navigation.start_navigation(s, node, detector=detector))
 
     def click(
@@ -111,15 +109,6 @@ class NavigatePanel:
 
     def _on_scene_click(self, event: Any) -> None:
         self.click(event.ray_origin, event.ray_direction)
-
-    def _detector(self) -> nn.Module | None:
-        if self._get_detector is None:
-            return None
-        try:
-            return self._get_detector()
-        except Exception:
-            log.exception("reading the live detector failed")
-            return None
 
 
 class RecyclePanel:
