@@ -5,7 +5,7 @@ from __future__ import annotations
 import numpy as np
 
 from core.views.capture import CaptureSet, choose_stored_views
-from core.views.training import Robots, ViewWorld, controller_targets, greedy_success
+from core.views.training import ViewWorld, decision_due, greedy_success, target_candidates
 
 
 def _line_world(n: int = 7) -> ViewWorld:
@@ -23,23 +23,29 @@ def _line_world(n: int = 7) -> ViewWorld:
     return ViewWorld(cap, views, tuple(np.flatnonzero(r) for r in feas), feas, move, at)
 
 
-def test_homes_until_at_view_then_moves_on():
+def test_decides_at_area_borders_and_at_the_target():
     world = _line_world()
     values = np.array([0.0, 1.0, 2.0])  # view 2 (pose 6) is best but infeasible from 0
-    robots = Robots.start(np.array([0]), 3)
+    pose, previous, target = np.array([0]), np.array([0]), np.array([-1])
+    path, targets = [0], []
+    for _ in range(10):
+        cand = target_candidates(world, pose)
+        best = np.argmax(np.where(cand, values[None], -np.inf), axis=1)
+        target = np.where(decision_due(world, pose, previous, target), best, target)
+        targets.append(int(target[0]))
+        previous, pose = pose, world.move[pose, target]
+        path.append(int(pose[0]))
+    # towards view 1 until view 2 becomes feasible at pose 3 (a border), on to view 2; at
+    # view 2 only view 1 is left, and the robot keeps that target inside the area it is in
+    # (poses 5 and 4) until it crosses the next border at pose 3 and turns back to view 2
+    assert path == [0, 1, 2, 3, 4, 5, 6, 5, 4, 3, 4]
+    assert targets == [1, 1, 1, 2, 2, 2, 1, 1, 1, 2]
 
-    def pick(rows, cand):
-        return np.argmax(np.where(cand, values[None], -np.inf), axis=1)
 
-    path = [0]
-    for _ in range(8):
-        tgt = controller_targets(world, robots, pick)
-        robots.pose = world.move[robots.pose, tgt]
-        path.append(int(robots.pose[0]))
-    # to view 1 (pose 3), which is then reached and not re-picked: on to view 2 (pose 6);
-    # there every feasible view has been reached, the memory starts afresh and view 1 is
-    # the only one left
-    assert path == [0, 1, 2, 3, 4, 5, 6, 5, 4]
+def test_candidates_leave_out_the_view_stood_at():
+    world = _line_world()
+    cand = target_candidates(world, np.array([0, 1, 3]))
+    assert cand.tolist() == [[False, True, False], [True, True, False], [True, False, True]]
 
 
 def test_greedy_success_line():
@@ -47,6 +53,9 @@ def test_greedy_success_line():
     dest = np.zeros(7, dtype=bool)
     dest[6] = True
     assert greedy_success(world, np.array([0.0, 1.0, 2.0]), dest) == 1.0
+    # values falling towards the goal send every robot away from it: the rate measures the
+    # values, not a search by the controller
+    assert np.isclose(greedy_success(world, np.array([2.0, 1.0, 0.0]), dest), 1 / 7)
     # with no feasible view anywhere the robots stay put: only the goal pose succeeds
     blind = ViewWorld(
         world.capture,

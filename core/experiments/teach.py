@@ -72,6 +72,30 @@ def posediff_quality(capture, views, cache) -> dict[str, float]:
     }
 
 
+def oracle_estimates(world, capture, views, radius: float):
+    """``estimate(s, v)`` whose feasibility the hidden poses decide: view ``v`` is feasible
+    from capture pose ``s`` when it lies within ``radius`` metres in line of sight; the robot
+    is at the view within 0.5 m; the direction is the true bearing. For the upper bound
+    only -- never used by the live app."""
+    from core.geometry import cast_rays
+    from core.views.posediff import PoseDiff
+
+    p = capture.poses
+    seg = world.segments
+
+    def estimate(s: int, v: int) -> PoseDiff:
+        delta = p[views[v], :2] - p[s, :2]
+        dist = float(np.hypot(*delta))
+        if dist < 0.5:
+            return PoseDiff(0.0, float("nan"), 1, 1, 1.0, 0.0, True, True, dist)
+        hit = cast_rays(p[s, :2], (delta / dist)[None], seg.a, seg.b, max_range=dist)
+        ok = bool(not np.isfinite(hit.distance[0]) and dist <= radius)
+        bearing = float(np.arctan2(delta[1], delta[0]) - p[s, 2])
+        return PoseDiff(0.0, bearing, 1, 1, 1.0, 0.0, False, ok, dist)
+
+    return estimate
+
+
 def _plots(out: Path, world, capture, views, values: dict[str, np.ndarray], curves) -> None:
     import matplotlib
 
@@ -144,10 +168,19 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument(
         "--move",
         choices=("paper", "estimated"),
-        default="estimated",
-        help="estimated: the step follows D's direction (image only); paper: the neighbour "
-        "nearest the target's true position, as in the paper's emulation",
+        default="paper",
+        help="paper: the neighbour nearest the target's position, as in the paper's "
+        "emulation; estimated: the step follows D's estimated direction (image only)",
     )
+    ap.add_argument(
+        "--areas",
+        choices=("images", "oracle"),
+        default="images",
+        help="images: feasibility from the pose difference of the panoramas; oracle: the "
+        "hidden poses decide (line of sight within --oracle-radius), an upper bound on what "
+        "the learning can do with ideal perception",
+    )
+    ap.add_argument("--oracle-radius", type=float, default=8.0, help="metres, with --areas oracle")
     ap.add_argument(
         "--doorway-views",
         action=argparse.BooleanOptionalAction,
@@ -199,7 +232,10 @@ def main(argv: list[str] | None = None) -> int:
         np.save(key_path, cache_key)
     _log(f"pose differences ready ({done} computed, {time.perf_counter() - t0:.1f} s)")
     quality = posediff_quality(capture, views, cache)
-    vw = build_view_world(capture, views, cache.get, move=args.move)
+    estimate = cache.get
+    if args.areas == "oracle":
+        estimate = oracle_estimates(world, capture, views, args.oracle_radius)
+    vw = build_view_world(capture, views, estimate, move=args.move)
     params = TDParams(epochs=10) if args.quick else TDParams()
     seeds = 2 if args.quick else args.seeds
     policies = ("rejection", "greedy") if args.policy == "both" else (args.policy,)
@@ -208,6 +244,8 @@ def main(argv: list[str] | None = None) -> int:
         "seed": args.seed,
         "seeds": seeds,
         "move": args.move,
+        "areas": args.areas,
+        "oracle_radius_m": args.oracle_radius if args.areas == "oracle" else None,
         "doorway_views": bool(args.doorway_views),
         "params": params.__dict__,
         "n_views": len(views),
@@ -264,7 +302,8 @@ def main(argv: list[str] | None = None) -> int:
         "# Teaching experiment",
         "",
         f"map {world.name}, {len(capture)} capture poses, {len(views)} stored views, "
-        f"{seeds} seeds, move={args.move}",
+        f"{seeds} seeds, move={args.move}, areas={args.areas}"
+        + (f" (line of sight within {args.oracle_radius:g} m)" if args.areas == "oracle" else ""),
         "",
         f"pose difference: {json.dumps(quality)}",
         f"feasible views per pose (mean): {results['feasible_per_pose_mean']:.2f}; "

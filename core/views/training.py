@@ -4,12 +4,12 @@ As in the paper's experiment the robot's motion is constrained to the capture gr
 controller turns towards the chosen target view and moves one step, which the emulator turns
 into a move to a neighbouring grid pose (``move="paper"``: the neighbour nearest the target
 view's position, as in the paper; ``move="estimated"``: the neighbour best aligned with the
-*estimated* direction of the target, i.e. the controller driven by D alone). The controller
-homes on a target until the estimate says it is at that view (``at_view``), then picks the
-next one among the feasible views it has not reached in this episode
-(:func:`controller_targets`). The learner sees only the feasible views of each pose (from
-the pose-difference cache) and the teacher's signals; poses are read by the emulator and
-the teacher only.
+*estimated* direction of the target, i.e. the controller driven by D alone). The target
+is chosen among the feasible views (:func:`target_candidates`) whenever the robot crosses the
+border of an area X_i or reaches its target (:func:`decision_due`), as in the paper, and the
+controller keeps no other memory, so the greedy success rate measures the learned values. The
+learner sees only the feasible views of each pose (from the pose-difference cache) and the
+teacher's signals; poses are read by the emulator and the teacher only.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import numpy as np
 from core.views.capture import CaptureSet
 from core.views.posediff import PoseDiff
 from core.views.td import TDParams, epsilon_greedy, epsilon_rejection, td_update
-from core.views.teacher import EmulatedTeacher
+from core.views.teacher import PUNISHMENT, REWARD, EmulatedTeacher
 from core.views.values import init_values
 
 __all__ = [
@@ -30,7 +30,9 @@ __all__ = [
     "ViewWorld",
     "build_view_world",
     "destination_mask",
+    "decision_due",
     "greedy_success",
+    "target_candidates",
     "train_task",
 ]
 
@@ -153,87 +155,39 @@ def _task_arrays(world: ViewWorld, teacher: EmulatedTeacher) -> tuple[np.ndarray
     return dest, wrong, door
 
 
-EPISODE_MEMORY = True
-MAX_HOMING_STEPS = 12
-"""Steps the controller homes on one target before giving it up (a view it cannot reach)."""
+def target_candidates(world: ViewWorld, poses: np.ndarray) -> np.ndarray:
+    """(B, V) bool: the views a robot at each of ``poses`` may choose as its target.
 
-
-@dataclass
-class Robots:
-    """The controller's state for a batch of robots (one per start pose, or one robot).
-
-    Attributes:
-        pose: (B,) capture index of each robot (the emulator's; the learner sees only the
-            feasible views there).
-        target: (B,) current target view, -1 for none.
-        age: (B,) steps spent homing on the target.
-        reached: (B, V) bool, views reached (or given up) in this episode: not re-picked
-            while another feasible view is left.
-    """
-
-    pose: np.ndarray
-    target: np.ndarray
-    age: np.ndarray
-    reached: np.ndarray
-
-    @classmethod
-    def start(cls, poses: np.ndarray, n_views: int) -> Robots:
-        poses = np.asarray(poses, dtype=np.int64)
-        b = len(poses)
-        return cls(
-            poses.copy(),
-            np.full(b, -1, np.int64),
-            np.zeros(b, np.int64),
-            np.zeros((b, n_views), dtype=bool),
-        )
-
-
-def controller_targets(
-    world: ViewWorld, robots: Robots, pick: Callable[[np.ndarray, np.ndarray], np.ndarray]
-) -> np.ndarray:
-    """Update the robots' targets (in place) and return them, -1 where none is feasible.
-
-    The controller homes on its target until the estimate says it is *at* that view, the
-    view stops being feasible, or MAX_HOMING_STEPS pass; only then is a new target picked
-    -- among the feasible views not yet reached in this episode (all feasible views but the
-    one it stands at when every one was reached).
+    These are the feasible views -- the state's active fields -- less the ones the estimate
+    says the robot stands at (a view it has reached gives no direction to move in), unless
+    those are all it has.
 
     Args:
-        pick: ``pick(rows, candidates)``: for the robots ``rows`` (int array) and their
-            (len(rows), V) bool candidate masks, the chosen view per row.
+        poses: (B,) capture indices (the emulator's; the learner sees only these masks).
     """
-    b = len(robots.pose)
-    rows = np.arange(b)
-    feas = world.feasible_mask[robots.pose]
-    at = world.at_view[robots.pose] & feas
-    if EPISODE_MEMORY:
-        robots.reached |= at
-    else:  # remember only the views the robot stands at (and those just given up)
-        robots.reached = np.where(at.any(axis=1)[:, None], at, robots.reached)
-    tgt = robots.target
-    has = tgt >= 0
-    t_safe = np.where(has, tgt, 0)
-    stuck = has & (world.move[robots.pose, t_safe] == robots.pose)
-    gave_up = has & ((robots.age >= MAX_HOMING_STEPS) | stuck)
-    robots.reached[rows[gave_up], tgt[gave_up]] = True
-    need = ~has | ~feas[rows, t_safe] | robots.reached[rows, t_safe]
-    if need.any():
-        cand = feas[need] & ~robots.reached[need]
-        empty = ~cand.any(axis=1)
-        if empty.any():  # everything reached: start afresh from here
-            idx = np.flatnonzero(need)[empty]
-            robots.reached[idx] = at[idx]
-            cand[empty] = feas[idx] & ~at[idx]
-        new = np.full(int(need.sum()), -1, np.int64)
-        ok = cand.any(axis=1)
-        if ok.any():
-            new[ok] = pick(np.flatnonzero(need)[ok], cand[ok])
-        tgt = tgt.copy()
-        tgt[need] = new
-        robots.age[need] = 0
-    robots.target = tgt
-    robots.age += 1
-    return tgt
+    feas = world.feasible_mask[poses]
+    cand = feas & ~world.at_view[poses]
+    return np.where(cand.any(axis=1)[:, None], cand, feas)
+
+
+def decision_due(
+    world: ViewWorld, poses: np.ndarray, previous: np.ndarray, targets: np.ndarray
+) -> np.ndarray:
+    """(B,) bool: whether each robot chooses a new target now.
+
+    As in the paper, decisions are made at the borders of the areas X_i, not at the views:
+    a robot keeps its target while its set of feasible views stays the same, and chooses
+    again when that set changes (it entered or left an area), when the target stops being
+    feasible or is reached (``at_view``), or when it has none.
+
+    Args:
+        poses: (B,) capture indices now; previous: (B,) those one step earlier.
+        targets: (B,) current targets, -1 for none.
+    """
+    feas = world.feasible_mask
+    t = np.maximum(targets, 0)
+    changed = np.any(feas[poses] != feas[previous], axis=1)
+    return (targets < 0) | ~feas[poses, t] | world.at_view[poses, t] | changed
 
 
 def greedy_success(
@@ -241,29 +195,31 @@ def greedy_success(
 ) -> float:
     """Fraction of all capture poses from which the greedy policy reaches ``dest`` in ``steps``.
 
-    Every capture pose starts one robot (all simulated at once) that homes on the
-    highest-valued feasible view with :func:`controller_targets`; a robot with no feasible
-    view stays where it is.
+    Every capture pose starts one robot (all simulated at once). Whenever a decision is
+    due (:func:`decision_due`) a robot takes the highest-valued of its
+    :func:`target_candidates`; every step it moves one grid step towards its target; a
+    robot with no feasible view stays where it is. Nothing but the values steers it
+    (untrained values leave the robots outside the destination going back and forth).
 
     Args:
         values: (V,) one task's values.
         dest: (N,) bool, poses inside the destination room.
     """
-    n = len(dest)
-    robots = Robots.start(np.arange(n), len(values))
+    pose = np.arange(len(dest))
+    previous = pose.copy()
+    target = np.full(len(dest), -1, dtype=np.int64)
     reached = dest.copy()
-
-    def pick(rows: np.ndarray, cand: np.ndarray) -> np.ndarray:
-        return np.argmax(np.where(cand, values[None], -np.inf), axis=1)
-
     for _ in range(steps):
-        live = ~reached
-        if not live.any():
+        if reached.all():
             break
-        tgt = controller_targets(world, robots, pick)
-        moved = np.where(tgt >= 0, world.move[robots.pose, np.maximum(tgt, 0)], robots.pose)
-        robots.pose = np.where(live, moved, robots.pose)
-        reached |= dest[robots.pose]
+        cand = target_candidates(world, pose)
+        best = np.argmax(np.where(cand, values[None], -np.inf), axis=1)
+        best = np.where(cand.any(axis=1), best, -1)
+        target = np.where(decision_due(world, pose, previous, target), best, target)
+        previous = pose
+        moving = (target >= 0) & ~reached
+        pose = np.where(moving, world.move[pose, np.maximum(target, 0)], pose)
+        reached |= dest[pose]
     return float(reached.mean())
 
 
@@ -274,17 +230,20 @@ def train_task(
     *,
     policy: str = "rejection",
     params: TDParams | None = None,
+    end_at_goal: bool = False,
 ) -> TaskRun:
     """Teach one task with the emulated teacher.
 
-    Each epoch starts at a random capture pose outside the destination. Every step the
-    controller (:func:`controller_targets`, with the exploring policy choosing whenever a
-    new target is due) moves the robot one grid step, the teacher judges the move, and
-    equation (5) updates every active field (the views feasible before the move) towards
-    the reward plus the discounted mean of the next active fields. On reaching the
-    destination (the teacher's +3) the episode ends (V(s') = 0) and the robot is put at a
-    new random pose with a fresh episode memory, until the epoch's steps are used. A pose
-    with no feasible view makes the robot step to a random neighbour (no update).
+    Each epoch starts the robot at a random capture pose outside the destination. Whenever
+    a decision is due (:func:`decision_due`) the exploring policy picks a target among the
+    :func:`target_candidates`; every step the robot moves one grid step towards it, the
+    teacher judges the move, and equation (5) updates every active field (the views
+    feasible before the move) towards the reward plus the discounted mean of the next
+    active fields. The teacher rewards *being* in the destination (+3 for every step that
+    ends there), so the room's own views are learned too; with ``end_at_goal`` entering
+    the destination instead ends the episode (``V(s') = 0``) and restarts the robot at a
+    random pose. A pose with no feasible view makes the robot step to a random neighbour
+    (no update).
 
     Args:
         world: the emulated problem.
@@ -292,6 +251,7 @@ def train_task(
         rng: the run's generator (initial values, starts and exploration).
         policy: ``"rejection"`` or ``"greedy"`` (epsilon-greedy).
         params: learning parameters (paper's defaults).
+        end_at_goal: episodes end on entering the destination (see above).
     """
     params = params or TDParams()
     choose = POLICIES[policy]
@@ -300,36 +260,39 @@ def train_task(
     run = TaskRun(values)
     outside = np.flatnonzero(~dest)
     nb = world.capture.neighbors
-    n_views = len(world.views)
-    eps = 0.0
 
-    def pick(rows: np.ndarray, cand: np.ndarray) -> np.ndarray:
-        return np.array([choose(values, np.flatnonzero(c), eps, rng) for c in cand])
+    def start() -> tuple[int, int, int]:
+        s0 = int(outside[rng.integers(len(outside))])
+        return s0, s0, -1  # pose, previous pose, target
 
     for epoch in range(params.epochs):
         alpha, eps = params.at_epoch(epoch)
-        robot = Robots.start(outside[rng.integers(len(outside))][None], n_views)
+        s, prev, target = start()
         for _ in range(params.steps):
-            s = int(robot.pose[0])
             feas = world.feasible[s]
-            v = int(controller_targets(world, robot, pick)[0])
-            if v >= 0:
-                s2 = int(world.move[s, v])
+            if len(feas):
+                here = np.array([s])
+                if decision_due(world, here, np.array([prev]), np.array([target]))[0]:
+                    cand = np.flatnonzero(target_candidates(world, here)[0])
+                    target = choose(values, cand, eps, rng)
+                s2 = int(world.move[s, target])
             else:
-                cand = nb[s][nb[s] >= 0]
-                s2 = int(cand[rng.integers(len(cand))]) if len(cand) else s
+                step = nb[s][nb[s] >= 0]
+                s2 = int(step[rng.integers(len(step))]) if len(step) else s
+                target = -1
             if dest[s2]:
-                r = 3.0
+                r = REWARD
             else:
-                r = -1.0 * float(wrong[s2]) - 1.0 * float(door[s2] > door[s] + 1e-9)
+                r = PUNISHMENT * (float(wrong[s2]) + float(door[s2] > door[s] + 1e-9))
             run.signals += int(r != 0.0)
             run.steps += 1
+            terminal = end_at_goal and bool(dest[s2])
             if len(feas):
-                td_update(values, feas, r, world.feasible[s2], alpha, params.gamma, bool(dest[s2]))
-            if dest[s2]:
-                robot = Robots.start(outside[rng.integers(len(outside))][None], n_views)
+                td_update(values, feas, r, world.feasible[s2], alpha, params.gamma, terminal)
+            if terminal:
+                s, prev, target = start()
             else:
-                robot.pose[0] = s2
+                s, prev = s2, s
         run.success.append(greedy_success(world, values, dest))
     return run
 
