@@ -6,7 +6,10 @@ A :class:`TeachController` drives the live robot: at every decision it takes the
 panorama, finds the feasible stored views (:func:`core.views.posediff.scan`: the *active
 fields* of the state), chooses a target among them by epsilon-rejection with the task's
 values, turns towards the target's estimated direction and moves a fixed step (by
-odometry). While nothing is feasible it wanders and looks again every few steps.
+odometry). As in the paper (and the emulation in :mod:`core.views.training`), a new target
+is chosen only at the border of an area: while the feasible set stays the same and the
+target is still ahead, the robot keeps homing on it with a fresh direction estimate.
+While nothing is feasible it wanders and looks again every few steps.
 
 The teacher's signals go through :class:`TeachingService`: a reward ``r`` (a punishment is
 ``-r``) is one TD step of equation (5) with coarse coding over the move the teacher
@@ -532,9 +535,17 @@ class TeachController:
                            dtype=np.int64)  # fmt: skip
         epsilon = self.epsilon
         target = None
-        if len(heading):
+        kept = (
+            self.target is not None
+            and self.target in heading.tolist()
+            and np.array_equal(feasible, self._feasible)
+        )
+        if kept:  # no area border crossed: the decision stands (as in the emulation)
+            target = self.target
+        elif len(heading):
             values = self.service.values_of(self.task.id)
             target = epsilon_rejection(values, heading, epsilon, self.rng)
+        if target is not None:
             self._bearing_goal = float(odom[2]) + found[target].direction
         with self._lock:
             if self._acted_from is not None and self._acted_to is None:

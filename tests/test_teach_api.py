@@ -281,3 +281,30 @@ def test_the_controller_sees_the_view_it_stands_on(task_client: TestClient) -> N
     assert int(views.ids[0]) in shown["feasible"]
     fields = teaching.controller.fields()
     assert fields is not None and 0 in fields[0].tolist()
+
+
+def test_the_controller_keeps_its_target_until_the_feasible_set_changes(
+    task_client: TestClient,
+) -> None:
+    """Standing still, every scan finds the same views: the first choice stands, although
+    epsilon-rejection at 0.99 would draw the target afresh each time."""
+    teaching = teaching_of(task_client)
+    live = task_client.app.state.live
+    views = teaching.views()
+    task_client.post(f"/api/teach/{URL_TASK}/start")
+    live.step_once()
+    controller = teaching.controller
+    for k in range(len(views)):  # a stored view with others feasible around it
+        pose = views.poses[k].copy()
+        live.call(lambda s, p=pose: setattr(s.sim, "true_pose", p))
+        live.call(lambda s: controller.decide(s, s.sim.odometric_pose.copy()))
+        if len(teaching.scan_live()) >= 3 and controller.target is not None:
+            break
+    else:
+        pytest.fail("no stored view with three feasible views")
+    first = controller.target
+    targets = []
+    for _ in range(6):
+        live.call(lambda s: controller.decide(s, s.sim.odometric_pose.copy()))
+        targets.append(controller.target)
+    assert targets == [first] * 6
