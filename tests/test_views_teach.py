@@ -1,4 +1,4 @@
-"""A quick teaching run improves on the untrained values (hand-made feasibility)."""
+"""Teaching with ideal areas (line of sight within 8 m) reaches the room from nearly everywhere."""
 
 from __future__ import annotations
 
@@ -14,14 +14,14 @@ from core.views.values import init_values
 from core.world import load_world
 
 
-def test_quick_teach_improves_over_untrained():
+def test_teaching_with_ideal_areas_reaches_the_room():
     world = load_world()
     cap = capture_grid(world, np.random.default_rng(0))
     doors = doorway_poses(world, cap.poses[:, :2])
     views = choose_stored_views(cap.poses[:, :2], 43, np.random.default_rng(1), include=doors)
     p = cap.poses
 
-    def oracle(s: int, v: int) -> PoseDiff:  # areas X_i: visible within 5 m
+    def oracle(s: int, v: int) -> PoseDiff:  # areas X_i: visible within 8 m
         delta = p[views[v], :2] - p[s, :2]
         dist = float(np.hypot(*delta))
         if dist < 1e-9:
@@ -29,7 +29,7 @@ def test_quick_teach_improves_over_untrained():
         hit = cast_rays(
             p[s, :2], (delta / dist)[None], world.segments.a, world.segments.b, max_range=dist
         )
-        ok = not np.isfinite(hit.distance[0]) and dist <= 5.0
+        ok = not np.isfinite(hit.distance[0]) and dist <= 8.0
         return PoseDiff(
             0.0, float(np.arctan2(delta[1], delta[0]) - p[s, 2]), 1, 1, 1.0, 0.0, False, ok
         )
@@ -38,6 +38,6 @@ def test_quick_teach_improves_over_untrained():
     teacher = EmulatedTeacher(world, "A")
     dest = destination_mask(vw, teacher)
     before = greedy_success(vw, init_values(1, len(views), np.random.default_rng(9))[0], dest)
-    run = train_task(vw, teacher, np.random.default_rng(0), params=TDParams(epochs=30))
-    assert run.signals > 0 and len(run.success) == 30
-    assert max(run.success) > before
+    run = train_task(vw, teacher, np.random.default_rng(0), params=TDParams())
+    assert run.signals > 0 and len(run.success) == 50
+    assert before < 0.5 and run.success[-1] >= 0.9
