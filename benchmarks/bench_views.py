@@ -7,23 +7,41 @@ Usage::
 
 Figures are medians (time.perf_counter); the machine is noisy (10-40% run to run).
 ``feasible_scan_ms_*`` include extracting the current panorama's features (ORB) and the
-signature filter plus verifying the ``top_k`` best candidates. ``reward_to_scene_ms`` needs
-the live app (server + viser scene) and is left null here; the lead adds it.
+signature filter plus verifying the ``top_k`` best candidates. ``reward_to_scene_ms`` is
+:mod:`bench_teach`'s figure (the live teaching service and viser scene on a temporary SQLite
+database: from a Reward click to the recoloured squares being sent).
+
+BLAS runs on one thread (``OMP_NUM_THREADS=1`` unless set), as in the other benchmarks: the
+feature matching is a matrix product, and on a two-core machine shared with another job
+OpenBLAS's second thread waits for a core, which makes a 0.5 ms product take 15-35 ms.
 """
 
 from __future__ import annotations
 
 import argparse
+import contextlib
 import json
+import os
+import sys
 import time
 
-import numpy as np
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from core.sim.camera import render_panorama
-from core.sim.lighting import Lighting
-from core.views.posediff import StoredViewIndex, extract_features, pose_difference, scan
-from core.views.td import epsilon_rejection, td_update
-from core.world import load_world
+import numpy as np  # noqa: E402
+
+from core.sim.camera import render_panorama  # noqa: E402
+from core.sim.lighting import Lighting  # noqa: E402
+from core.views.posediff import (  # noqa: E402
+    StoredViewIndex,
+    extract_features,
+    pose_difference,
+    scan,
+)
+from core.views.td import epsilon_rejection, td_update  # noqa: E402
+from core.world import load_world  # noqa: E402
+
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+import bench_teach  # noqa: E402  (this folder: the live half of the figures)
 
 
 def _median_ms(fn, repeat: int) -> float:
@@ -35,7 +53,7 @@ def _median_ms(fn, repeat: int) -> float:
     return float(np.median(times) * 1e3)
 
 
-def run() -> dict[str, float | None | str]:
+def run() -> dict[str, float]:
     """All figures, as a dict."""
     world = load_world()
     rng = np.random.default_rng(0)
@@ -63,6 +81,8 @@ def run() -> dict[str, float | None | str]:
         td_update(values, active, -1.0, nxt, 0.9, 0.9)
 
     td_us = _median_ms(step, 5000) * 1e3
+    with contextlib.redirect_stdout(sys.stderr):  # viser's banner: keep stdout for figures
+        reward_ms = bench_teach.run(repeats=20)["reward_to_scene_ms"]
     return {
         "pose_diff_ms": pair_ms,
         "extract_features_ms": extract_ms,
@@ -70,8 +90,7 @@ def run() -> dict[str, float | None | str]:
         "feasible_scan_ms_43_exhaustive": scan43_all,
         "feasible_scan_ms_1000": scan1000,
         "td_step_us": td_us,
-        "reward_to_scene_ms": None,
-        "reward_to_scene_note": "needs the live app (server + viser scene); added by the lead",
+        "reward_to_scene_ms": reward_ms,
     }
 
 
@@ -84,7 +103,7 @@ def main() -> None:
         print(json.dumps(res))
         return
     for k, v in res.items():
-        print(f"{k:34s} {v if isinstance(v, str) or v is None else f'{v:.3f}'}")
+        print(f"{k:34s} {v:.3f}")
 
 
 if __name__ == "__main__":

@@ -8,19 +8,24 @@ from __future__ import annotations
 
 import argparse
 import importlib
+import os
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
-import numpy as np
-from sqlalchemy import Engine
-from sqlalchemy.orm import Session
+# One BLAS thread, set before numpy loads it: the simulation thread's feature matching is a
+# matrix product, and a second BLAS thread waiting for a busy core makes it far slower.
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
-from core.labels import DIRECTIONS, FEATURES
-from core.world import MapError, load_world
-from core.world.model import World
-from storage.db import (
+import numpy as np  # noqa: E402
+from sqlalchemy import Engine  # noqa: E402
+from sqlalchemy.orm import Session  # noqa: E402
+
+from core.labels import DIRECTIONS, FEATURES  # noqa: E402
+from core.world import MapError, load_world  # noqa: E402
+from core.world.model import World  # noqa: E402
+from storage.db import (  # noqa: E402
     DatabaseUnavailable,
     check_connection,
     make_engine,
@@ -28,7 +33,11 @@ from storage.db import (
     session_factory,
     transaction,
 )
-from storage.repositories import add_camera_example, add_grid_example, get_or_create_map
+from storage.repositories import (  # noqa: E402
+    add_camera_example,
+    add_grid_example,
+    get_or_create_map,
+)
 
 EXIT_USAGE = 2
 """Exit status for bad input: a bad map, an unreachable database, an unknown experiment."""

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import astuple
+
 import numpy as np
 import pytest
 
@@ -102,3 +104,118 @@ def test_distance_estimate_nearby(world):
             errs.append(abs(d.distance - step))
     assert len(errs) >= 5
     assert np.median(errs) < 0.3  # camera heights (1 m)
+
+
+def _rendered_features(world, count, seed):
+    """Features of ``count`` panoramas at random topological nodes with random headings."""
+    rng = np.random.default_rng(seed)
+    xy = np.asarray(world.nodes.xy)
+    picks = rng.integers(len(xy), size=count)
+    return [_feat(world, (*xy[i], rng.uniform(-np.pi, np.pi))) for i in picks]
+
+
+def test_match_features_equals_opencv_cross_check(world):
+    import cv2
+
+    from core.views.posediff import MAX_HAMMING, match_features
+
+    feats = _rendered_features(world, 8, seed=5)
+    bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
+    for a, b in zip(feats[:-1], feats[1:], strict=True):
+        found = bf.match(a.descriptors, b.descriptors)
+        ref = sorted((m.queryIdx, m.trainIdx) for m in found if m.distance <= MAX_HAMMING)
+        qa, tb = match_features(a, b)
+        assert list(zip(qa.tolist(), tb.tolist(), strict=True)) == ref
+        assert len(ref) > 20
+
+
+def _same_estimate(a, b) -> bool:
+    """Field-by-field equality of two PoseDiff, NaN equal to NaN."""
+    return all(
+        x == y or (isinstance(x, float) and np.isnan(x) and np.isnan(y))
+        for x, y in zip(astuple(a), astuple(b), strict=True)
+    )
+
+
+def test_scan_equals_pose_difference_on_its_candidates(world):
+    """The early exit in scan changes nothing: the same feasible views and estimates as
+    pose_difference on the top_k candidates, and as checking every view with top_k = all."""
+    views = _rendered_features(world, 40, seed=7)
+    index = StoredViewIndex.build(views)
+    rng = np.random.default_rng(8)
+    xy = np.asarray(world.nodes.xy)
+    found_any = 0
+    for i in rng.integers(len(xy), size=4):
+        pose = (xy[i][0] + rng.uniform(-0.3, 0.3), xy[i][1] + rng.uniform(-0.3, 0.3), 1.0)
+        current = _feat(world, pose)
+        every = {k: pose_difference(v, current) for k, v in enumerate(views)}
+        full = scan(current, index, top_k=len(views))
+        assert set(full) == {k for k, d in every.items() if d.feasible}
+        assert all(_same_estimate(full[k], every[k]) for k in full)
+        order = np.argsort(-(index.signatures @ current.signature), kind="stable")[:8]
+        top = scan(current, index, top_k=8)
+        assert set(top) == {int(k) for k in order if every[int(k)].feasible}
+        assert all(_same_estimate(top[k], every[k]) for k in top)
+        found_any += len(top)
+    assert found_any > 0
+
+
+def test_score_fields_equal_the_whole_grid_reference(world):
+    """The outline's closeness evaluated on its bounding box and the free-floor test as an
+    erosion give the same fields as the plain computation over the whole grid."""
+    import cv2
+
+    from core.views import posediff as pd
+
+    def reference(rho):
+        n = 2 * pd.FIELD_HALF
+        ok = np.isfinite(rho)
+        occ = np.full((n, n), 255, np.uint8)
+        px = np.rint(rho[ok] * pd._COS[ok] / pd.CELL + pd.FIELD_HALF).astype(np.int64)
+        py = np.rint(rho[ok] * pd._SIN[ok] / pd.CELL + pd.FIELD_HALF).astype(np.int64)
+        inside = (px >= 0) & (px < n) & (py >= 0) & (py < n)
+        occ[py[inside], px[inside]] = 0
+        dist = cv2.distanceTransform(occ, cv2.DIST_L2, 3) * pd.CELL
+        r_free = np.where(ok, rho, 0.0)
+        poly = np.column_stack(
+            [r_free * pd._COS / pd.CELL + pd.FIELD_HALF, r_free * pd._SIN / pd.CELL + pd.FIELD_HALF]
+        )
+        free = np.zeros((n, n), np.uint8)
+        cv2.fillPoly(free, [np.rint(poly).astype(np.int32)], 255)
+        depth = cv2.distanceTransform(free, cv2.DIST_L2, 3) * pd.CELL
+        conflict = (depth > pd.FREE_MARGIN).astype(np.float32) * pd.CONFLICT_WEIGHT
+        coarse = np.clip(1.0 - dist / pd.COARSE_TOL, 0.0, None) - conflict
+        fine = np.clip(1.0 - (dist / pd.FINE_TOL) ** 2, 0.0, None) - conflict
+        return coarse, fine
+
+    for f in _rendered_features(world, 6, seed=9):
+        for got, want in zip(f.fields(), reference(f.rho), strict=True):
+            assert got.dtype == want.dtype == np.float32
+            assert np.ascontiguousarray(got).tobytes() == want.tobytes()
+        padded = f.padded_fields()[0]
+        assert padded.shape == (2 * pd.FIELD_HALF + 2,) * 2
+        assert not padded[0].any() and not padded[-1].any()
+        assert not padded[:, 0].any() and not padded[:, -1].any()
+
+
+def test_peaks_and_median_helpers_match_their_plain_forms():
+    from core.views.posediff import _median, _peaks
+
+    def peaks_reference(values, count, guard):
+        picked = []
+        n = len(values)
+        for idx in np.argsort(-values, kind="stable"):
+            if all(min(abs(int(idx) - p), n - abs(int(idx) - p)) >= guard for p in picked):
+                picked.append(int(idx))
+                if len(picked) == count:
+                    break
+        return picked
+
+    rng = np.random.default_rng(0)
+    for _ in range(200):
+        n = int(rng.integers(5, 60))
+        values = rng.integers(0, 6, n).astype(np.float64)  # many ties
+        count, guard = int(rng.integers(1, 4)), int(rng.integers(1, 8))
+        assert _peaks(values, count, guard) == peaks_reference(values, count, guard)
+        x = rng.normal(size=int(rng.integers(1, 40)))
+        assert _median(x) == float(np.median(x))

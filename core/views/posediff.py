@@ -52,6 +52,7 @@ false ones).
 
 from __future__ import annotations
 
+import threading
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -174,12 +175,45 @@ class PanoramaFeatures:
     points: np.ndarray
     detail_fft: np.ndarray | None = None
     _fields: dict = field(default_factory=dict, compare=False, repr=False)
+    """What is built once on demand: the score fields and the Hamming operands."""
 
     def fields(self) -> tuple[np.ndarray, np.ndarray]:
-        """(coarse, fine) score fields of the floor outline, built once."""
+        """(coarse, fine) (2 FIELD_HALF, 2 FIELD_HALF) float32 score fields of the floor
+        outline, built once."""
+        coarse, fine = self.padded_fields()
+        return coarse[1:-1, 1:-1], fine[1:-1, 1:-1]
+
+    def padded_fields(self) -> tuple[np.ndarray, np.ndarray]:
+        """:meth:`fields` inside a border of zeros one cell wide (what :func:`_gather`
+        reads), built once."""
         if "f" not in self._fields:
             self._fields["f"] = _score_fields(self.rho)
         return self._fields["f"]
+
+    def hamming_left(self) -> np.ndarray:
+        """(F, 259) float32 ``C [-2 bits, 1, popcount, row / C]`` (C = :data:`_ROW_CODE`),
+        built once: ``(a.hamming_left() @ b.hamming_right())[i, j]`` is ``C`` times the
+        Hamming distance of ``a``'s feature ``i`` and ``b``'s ``j``, plus ``i``."""
+        if "l" not in self._fields:
+            n = len(self.bits)
+            if n > _ROW_CODE:
+                raise ValueError(f"at most {_ROW_CODE} features can be matched, got {n}")
+            left = np.empty((n, self.bits.shape[1] + 3), np.float32)
+            left[:, :-3] = self.bits
+            left[:, :-3] *= -2.0 * _ROW_CODE
+            left[:, -3] = _ROW_CODE
+            left[:, -2] = self.popcount * _ROW_CODE
+            left[:, -1] = np.arange(n)
+            self._fields["l"] = left
+        return self._fields["l"]
+
+    def hamming_right(self) -> np.ndarray:
+        """(259, F) float32 ``[bits, popcount, 1, 1]`` transposed (see
+        :meth:`hamming_left`); from :func:`extract_features` it holds ``bits`` and
+        ``popcount`` themselves."""
+        if "r" not in self._fields:
+            self._fields["r"] = _hamming_right(self.bits)
+        return self._fields["r"]
 
 
 @dataclass(frozen=True)
@@ -248,40 +282,100 @@ _SIN = np.sin(np.arange(WIDTH) * COLUMN_RAD)
 
 
 def _score_fields(rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Coarse and fine score fields of a scan on a (2F, 2F) grid of CELL-sized cells.
+    """Coarse and fine score fields of a scan on a (2F, 2F) grid of CELL-sized cells, each
+    inside a border of zeros one cell wide: (2F + 2, 2F + 2) float32.
 
     Score = closeness to the outline (1 on it, falling to 0 at the tolerance) minus
     CONFLICT_WEIGHT where the cell lies more than FREE_MARGIN inside the seen free floor.
+    The closeness is evaluated only over the outline's bounding box grown by :data:`_REACH`
+    cells: farther cells are beyond both tolerances, where it is 0. (The distance transform
+    itself runs over the whole grid: OpenCV's float chamfer sums round differently in a
+    cropped image.)
     """
     n = 2 * FIELD_HALF
     ok = np.isfinite(rho)
+    conflict = _free_floor_conflict(rho, ok)
+    coarse = np.zeros((n + 2, n + 2), np.float32)
+    fine = np.zeros((n + 2, n + 2), np.float32)
+    inner_coarse, inner_fine = coarse[1:-1, 1:-1], fine[1:-1, 1:-1]
+    np.subtract(0.0, conflict, out=inner_coarse)  # closeness 0 out of the outline's reach
+    np.subtract(0.0, conflict, out=inner_fine)
+    px = np.rint(rho[ok] * _COS[ok] / CELL + FIELD_HALF).astype(np.int64)
+    py = np.rint(rho[ok] * _SIN[ok] / CELL + FIELD_HALF).astype(np.int64)
+    inside = (px >= 0) & (px < n) & (py >= 0) & (py < n)
+    px, py = px[inside], py[inside]
+    if len(px) == 0:
+        return coarse, fine
     occ = np.full((n, n), 255, np.uint8)
-    if ok.any():
-        px = np.rint(rho[ok] * _COS[ok] / CELL + FIELD_HALF).astype(np.int64)
-        py = np.rint(rho[ok] * _SIN[ok] / CELL + FIELD_HALF).astype(np.int64)
-        inside = (px >= 0) & (px < n) & (py >= 0) & (py < n)
-        occ[py[inside], px[inside]] = 0
-    dist = cv2.distanceTransform(occ, cv2.DIST_L2, 3) * CELL
-    # Free floor: the polygon through the outline; near-wall columns claim nothing.
+    occ[py, px] = 0
+    x0, x1 = max(int(px.min()) - _REACH, 0), min(int(px.max()) + _REACH + 1, n)
+    y0, y1 = max(int(py.min()) - _REACH, 0), min(int(py.max()) + _REACH + 1, n)
+    box = (slice(y0, y1), slice(x0, x1))
+    dist = cv2.distanceTransform(occ, cv2.DIST_L2, 3)[box] * CELL
+    np.subtract(np.clip(1.0 - dist / COARSE_TOL, 0.0, None), conflict[box], out=inner_coarse[box])
+    np.subtract(
+        np.clip(1.0 - (dist / FINE_TOL) ** 2, 0.0, None), conflict[box], out=inner_fine[box]
+    )
+    return coarse, fine
+
+
+_CHAMFER_STEP = 0.955
+"""OpenCV's distance per horizontal or vertical step of ``DIST_L2`` with the 3x3 mask (the
+diagonal step is 1.3693), cells."""
+_REACH = int(np.ceil(max(COARSE_TOL, FINE_TOL) / CELL / _CHAMFER_STEP))
+"""Cells beyond which the outline's closeness is 0 in both fields: a cell this many steps
+(or more) from every outline cell has a distance of at least the larger tolerance."""
+
+
+def _free_floor_conflict(rho: np.ndarray, ok: np.ndarray) -> np.ndarray:
+    """(2F, 2F) float32: CONFLICT_WEIGHT where a cell lies more than FREE_MARGIN inside the
+    free floor seen (the polygon through the outline; near-wall columns claim nothing), else
+    0.
+
+    "More than FREE_MARGIN from every cell outside the polygon" (the 3x3 chamfer distance
+    transform, thresholded) is an erosion by the cells within FREE_MARGIN of one cell
+    (:func:`_margin_kernel`).
+    """
+    n = 2 * FIELD_HALF
     r_free = np.where(ok, rho, 0.0)
     poly = np.column_stack([r_free * _COS / CELL + FIELD_HALF, r_free * _SIN / CELL + FIELD_HALF])
     free = np.zeros((n, n), np.uint8)
     cv2.fillPoly(free, [np.rint(poly).astype(np.int32)], 255)
-    depth = cv2.distanceTransform(free, cv2.DIST_L2, 3) * CELL
-    conflict = (depth > FREE_MARGIN).astype(np.float32) * CONFLICT_WEIGHT
-    coarse = np.clip(1.0 - dist / COARSE_TOL, 0.0, None) - conflict
-    fine = np.clip(1.0 - (dist / FINE_TOL) ** 2, 0.0, None) - conflict
-    return coarse.astype(np.float32), fine.astype(np.float32)
+    deep = cv2.erode(free, _MARGIN_KERNEL)  # the border counts as floor, as in the transform
+    return (deep > 0).astype(np.float32) * CONFLICT_WEIGHT
 
 
-def _gather(fieldmap: np.ndarray, pts: np.ndarray, hyp: np.ndarray) -> np.ndarray:
-    """Score of each translation hypothesis: (H, 2) hyps, (M, 2) points -> (H, M) values."""
-    n = fieldmap.shape[0]
-    gx = np.rint((pts[None, :, 0] + hyp[:, None, 0]) * (1.0 / CELL) + FIELD_HALF).astype(np.intp)
-    gy = np.rint((pts[None, :, 1] + hyp[:, None, 1]) * (1.0 / CELL) + FIELD_HALF).astype(np.intp)
-    inside = (gx >= 0) & (gx < n) & (gy >= 0) & (gy < n)
-    flat = np.where(inside, gy * n + gx, 0)
-    return np.where(inside, fieldmap.ravel()[flat], 0.0)
+def _margin_kernel() -> np.ndarray:
+    """(2R + 1, 2R + 1) uint8: 1 on the cells whose distance from the centre (OpenCV's
+    ``DIST_L2`` with the 3x3 mask, times CELL) is at most FREE_MARGIN."""
+    r = int(np.ceil(FREE_MARGIN / CELL / _CHAMFER_STEP)) + 1
+    seed = np.full((2 * r + 1, 2 * r + 1), 255, np.uint8)
+    seed[r, r] = 0
+    depth = cv2.distanceTransform(seed, cv2.DIST_L2, 3) * CELL
+    return (depth <= FREE_MARGIN).astype(np.uint8)
+
+
+_MARGIN_KERNEL = _margin_kernel()
+
+
+def _gather(padded: np.ndarray, pts: np.ndarray, hyp: np.ndarray) -> np.ndarray:
+    """Score of each translation hypothesis: (H, 2) hyps, (M, 2) points -> (H, M) values
+    of a (2F + 2, 2F + 2) field with a zero border (:meth:`PanoramaFeatures.padded_fields`);
+    cells off the field read 0."""
+    size = padded.shape[0]
+    cells = []
+    for axis in (0, 1):
+        g = pts[None, :, axis] + hyp[:, None, axis]
+        g *= 1.0 / CELL
+        g += FIELD_HALF
+        np.rint(g, out=g)
+        np.clip(g, -1, size - 2, out=g)  # off the field -> the border
+        g += 1.0
+        cells.append(g)
+    gx, gy = cells
+    gy *= size
+    gy += gx  # row-major index into the padded field: small integers, exact in float32
+    return padded.ravel()[gy.astype(np.intp)]
 
 
 def _rotate(pts: np.ndarray, rot: float) -> np.ndarray:
@@ -302,17 +396,18 @@ def extract_features(panorama: np.ndarray) -> PanoramaFeatures:
         cols = rows = np.zeros(0)
         desc = np.zeros((0, 32), np.uint8)
     else:
-        pts = np.array([kp.pt for kp in keypoints], dtype=np.float64)
+        pts = cv2.KeyPoint_convert(keypoints).astype(np.float64)  # (F, 2) x, y
         cols = pts[:, 0] - PAD
         keep = (cols >= 0) & (cols < WIDTH)
         cols, rows, desc = cols[keep], pts[keep, 1] + 0.5 - HEIGHT / 2.0, desc[keep]
-    bits = np.unpackbits(desc, axis=1).astype(np.float32)
+    right = _hamming_right(np.unpackbits(desc, axis=1))
+    bits, popcount = right[:-3].T, right[-3]
     rho = column_ranges(panorama)
     ok = np.isfinite(rho)
     pts = np.column_stack([rho[ok] * _COS[ok], rho[ok] * _SIN[ok]]).astype(np.float32)
     return PanoramaFeatures(
-        prof.astype(np.float32), fft, mag, cols, rows, desc, bits, bits.sum(axis=1), rho, pts,
-        _detail_fft(panorama),
+        prof.astype(np.float32), fft, mag, cols, rows, desc, bits, popcount, rho, pts,
+        _detail_fft(panorama), {"r": right},
     )
 
 
@@ -346,13 +441,24 @@ def estimate_rotation(view: PanoramaFeatures, current: PanoramaFeatures) -> tupl
     Returns:
         (rotation in radians in [-pi, pi), peak correlation in [-1, 1]).
     """
+    return _rotation_from_correlation(_profile_correlation(view, current) / view.profile.shape[0])
+
+
+def _profile_correlation(view: PanoramaFeatures, current: PanoramaFeatures) -> np.ndarray:
+    """(W,) circular cross-correlation of the column profiles (mean and std summed) at each
+    shift of ``current`` against ``view``, in columns; one FFT product."""
     corr = np.fft.irfft(np.conj(view.profile_fft) * current.profile_fft, n=WIDTH, axis=1)
-    corr = corr.sum(axis=0) / view.profile.shape[0]
+    return corr.sum(axis=0)
+
+
+def _rotation_from_correlation(corr: np.ndarray) -> tuple[float, float]:
+    """(rotation in radians in [-pi, pi), peak value) of a (W,) profile correlation, the
+    peak refined to sub-column precision by a parabola."""
     m = int(np.argmax(corr))
     left, mid, right = corr[m - 1], corr[m], corr[(m + 1) % WIDTH]
     denom = left - 2.0 * mid + right
     frac = 0.5 * (left - right) / denom if denom < 0 else 0.0
-    shift = m + float(np.clip(frac, -0.5, 0.5))
+    shift = m + float(min(max(frac, -0.5), 0.5))
     rotation = (shift * COLUMN_RAD + np.pi) % (2.0 * np.pi) - np.pi
     return float(rotation), float(mid)
 
@@ -362,101 +468,180 @@ MAX_HAMMING = 64
 
 
 def match_features(a: PanoramaFeatures, b: PanoramaFeatures) -> tuple[np.ndarray, np.ndarray]:
-    """Cross-checked nearest-neighbour matches by Hamming distance (OpenCV's brute-force
-    matcher with native popcounts; :func:`match_features_matmul` is the numpy equivalent).
+    """Cross-checked nearest-neighbour matches by Hamming distance.
+
+    The same matches as OpenCV's ``BFMatcher(NORM_HAMMING, crossCheck=True)`` (ties go to
+    the lowest index both ways), from one float32 matrix product of the Hamming operands
+    (:meth:`PanoramaFeatures.hamming_left`) instead of two brute-force passes: about 0.5 ms
+    on one core instead of 1 ms for 400 x 400 features. (On a machine whose cores are all
+    busy, a multi-threaded BLAS makes the product much slower: run it on one thread.)
 
     Returns:
-        (indices into ``a``, indices into ``b``), int64, equal lengths.
+        (indices into ``a``, indices into ``b``), int64, equal lengths, ``a``'s ascending.
     """
     if len(a.descriptors) == 0 or len(b.descriptors) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    found = _BF.match(a.descriptors, b.descriptors)
-    if not found:
-        return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    qa = np.array([m.queryIdx for m in found], dtype=np.int64)
-    tb = np.array([m.trainIdx for m in found], dtype=np.int64)
-    dd = np.array([m.distance for m in found])
-    keep = dd <= MAX_HAMMING
-    order = np.argsort(qa[keep], kind="stable")
-    return qa[keep][order], tb[keep][order]
+    coded = _scratch(len(a.descriptors), len(b.descriptors))
+    np.matmul(a.hamming_left(), b.hamming_right(), out=coded)
+    return _mutual_nearest(coded)
 
 
-_BF = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
+_ROW_CODE = 1024
+"""Factor of the Hamming distance in the matching product, above the row index it carries
+(ORB keeps at most 1000 features; the codes stay below 2**20, exact in float32)."""
 
 
-def match_features_matmul(
-    a: PanoramaFeatures, b: PanoramaFeatures
-) -> tuple[np.ndarray, np.ndarray]:
-    """:func:`match_features` by one float32 matmul of the descriptor bits (reference)."""
-    dist = a.popcount[:, None] + b.popcount[None, :] - 2.0 * (a.bits @ b.bits.T)
-    ab = np.argmin(dist, axis=1)
-    ba = np.argmin(dist, axis=0)
+_SCRATCH = threading.local()
+
+
+def _scratch(rows: int, cols: int) -> np.ndarray:
+    """A (rows, cols) float32 work array reused by the calls in this thread (a fresh one of
+    ~600 kB costs some 40 page faults per match). Valid until the next call."""
+    buf = getattr(_SCRATCH, "buf", None)
+    if buf is None or buf.size < rows * cols:
+        buf = _SCRATCH.buf = np.empty(max(rows * cols, 1 << 18), np.float32)
+    return buf[: rows * cols].reshape(rows, cols)
+
+
+def _hamming_right(bits: np.ndarray) -> np.ndarray:
+    """(259, F) float32: ``[bits, popcount, 1, 1]`` of (F, 256) descriptor bits (0 or 1),
+    transposed (a contiguous right operand multiplies a little faster).
+
+    With ``left = C [-2 x, 1, |x|, i / C]`` (:meth:`PanoramaFeatures.hamming_left`),
+    ``left . right = C (|x| + |y| - 2 x.y) + i``: the Hamming distance times C plus the
+    left feature's index, small integers, exact in float32.
+    """
+    out = np.empty((bits.shape[1] + 3, len(bits)), np.float32)
+    out[:-3] = bits.T
+    out[-3] = bits.sum(axis=1)
+    out[-2:] = 1.0
+    return out
+
+
+def _mutual_nearest(coded: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+    """Mutual nearest neighbours within :data:`MAX_HAMMING` (first index on ties, as
+    OpenCV's cross-check) from a (A, B) matrix of ``_ROW_CODE * distance + row``.
+
+    The row term is constant along a row, so a row's argmin is the distance's; a column's
+    minimum holds both its least distance and the first row that has it.
+
+    Returns:
+        (row indices ascending, their column indices), int64.
+    """
+    ab = np.argmin(coded, axis=1)
+    first_row = coded.min(axis=0).astype(np.int64) % _ROW_CODE  # (B,) nearest row per column
     ia = np.arange(len(ab))
-    keep = (ba[ab] == ia) & (dist[ia, ab] <= MAX_HAMMING)
-    return ia[keep], ab[keep]
+    distance = coded[ia, ab].astype(np.int64) // _ROW_CODE
+    keep = (first_row[ab] == ia) & (distance <= MAX_HAMMING)
+    return ia[keep], ab[keep].astype(np.int64)
 
 
 def _peaks(values: np.ndarray, count: int, guard: int) -> list[int]:
-    """Indices of the ``count`` highest circular local maxima, at least ``guard`` apart."""
-    order = np.argsort(-values, kind="stable")
-    picked: list[int] = []
+    """Indices of the ``count`` highest circular local maxima, at least ``guard`` apart.
+
+    Greedy, highest first (lowest index on ties): each pick is the best index at circular
+    distance at least ``guard`` (>= 1) from all earlier picks.
+    """
     n = len(values)
-    for idx in order:
-        if all(min(abs(int(idx) - p), n - abs(int(idx) - p)) >= guard for p in picked):
-            picked.append(int(idx))
-            if len(picked) == count:
-                break
+    cols = np.arange(n)
+    left = values
+    picked: list[int] = []
+    while len(picked) < count:
+        p = int(np.argmax(left))
+        if picked and left[p] == -np.inf:
+            break  # nothing at least ``guard`` from the picks
+        picked.append(p)
+        if len(picked) < count:
+            gap = np.abs(cols - p)
+            left = np.where(np.minimum(gap, n - gap) >= guard, left, -np.inf)
     return picked
 
 
-def _rotation_candidates(
-    view: PanoramaFeatures, current: PanoramaFeatures, col_k: np.ndarray, col_i: np.ndarray
-) -> list[float]:
-    """Rotation hypotheses (radians): the profile correlation's best peaks and the modes of
-    the matched features' column differences (far features move little but turn fully)."""
-    corr = np.fft.irfft(np.conj(view.profile_fft) * current.profile_fft, n=WIDTH, axis=1)
-    corr = corr.sum(axis=0)
+def _median(x: np.ndarray) -> float:
+    """``float(np.median(x))`` of a non-empty 1-D array without NaN, with less overhead."""
+    n = len(x)
+    h = n // 2
+    if n % 2:
+        return float(np.partition(x, h)[h])
+    part = np.partition(x, (h - 1, h))
+    return float((part[h - 1] + part[h]) / 2.0)
+
+
+def _rotation_candidates(corr: np.ndarray, col_k: np.ndarray, col_i: np.ndarray) -> list[float]:
+    """Rotation hypotheses (radians): the best peaks of the (W,) profile correlation
+    (:func:`_profile_correlation`) and the modes of the matched features' column differences
+    (far features move little but turn fully)."""
     cands = [p * COLUMN_RAD for p in _peaks(corr, 2, 20)]
     if len(col_k):
         bins = 180
-        diff = ((col_k - col_i) / WIDTH * bins) % bins
+        dcol = col_k - col_i
+        diff = (dcol / WIDTH * bins) % bins
         hist = np.bincount(diff.astype(np.int64) % bins, minlength=bins).astype(np.float64)
-        hist = hist + 0.5 * (np.roll(hist, 1) + np.roll(hist, -1))
+        wrapped = np.concatenate([hist[-1:], hist, hist[:1]])
+        hist = hist + 0.5 * (wrapped[:-2] + wrapped[2:])  # each bin plus half its neighbours
         for p in _peaks(hist, 2, 5):
             near = np.abs(((diff - p - 0.5) + bins / 2) % bins - bins / 2) < 1.5
-            offs = ((col_k - col_i)[near] % WIDTH) if near.any() else np.array([p * 4.0])
+            offs = (dcol[near] % WIDTH) if near.any() else np.array([p * 4.0])
             ref = p * WIDTH / bins
             delta = ((offs - ref + WIDTH / 2) % WIDTH) - WIDTH / 2
-            cands.append((ref + float(np.median(delta))) * COLUMN_RAD)
+            cands.append((ref + _median(delta)) * COLUMN_RAD)
     return [float((c + np.pi) % (2.0 * np.pi) - np.pi) for c in cands]
 
 
+@dataclass(frozen=True)
+class _Bearings:
+    """The usable matches of a pair, with what the RANSAC needs that does not depend on the
+    rotation (n matches).
+
+    Attributes:
+        th_k: (n,) float64 bearings in the current panorama, radians.
+        th_i: (n,) float64 bearings in the stored view before the rotation, radians.
+        u_k: (n, 2) float64 unit vectors of ``th_k``.
+        r: (n,) float64 row-offset ratios ``v_k / v_i``.
+        r_ok: (n,) bool ratios in (0.25, 4).
+    """
+
+    th_k: np.ndarray
+    th_i: np.ndarray
+    u_k: np.ndarray
+    r: np.ndarray
+    r_ok: np.ndarray
+
+    @classmethod
+    def of(
+        cls, col_k: np.ndarray, col_i: np.ndarray, v_k: np.ndarray, v_i: np.ndarray
+    ) -> _Bearings:
+        """From the matched columns and row offsets (pixels) in the current panorama (k)
+        and the stored view (i)."""
+        th_k = col_k * COLUMN_RAD
+        r = v_k / v_i
+        u_k = np.column_stack([np.cos(th_k), np.sin(th_k)])
+        return cls(th_k, col_i * COLUMN_RAD, u_k, r, (r > 0.25) & (r < 4.0))
+
+    def agreeing(self, rotation: float) -> np.ndarray:
+        """(n,) bool: the matches whose bearings agree within 75 degrees once the stored
+        view is turned by ``rotation`` (radians), with a plausible ratio."""
+        dth = (self.th_i + rotation - self.th_k + np.pi) % (2.0 * np.pi) - np.pi
+        return (np.abs(dth) < np.radians(75.0)) & self.r_ok
+
+
 def _direction_given_rotation(
-    rotation: float,
-    col_k: np.ndarray,
-    col_i: np.ndarray,
-    v_k: np.ndarray,
-    v_i: np.ndarray,
-    min_inliers: int,
-    min_fraction: float,
+    rotation: float, bearings: _Bearings, ok: np.ndarray, min_inliers: int, min_fraction: float
 ) -> PoseDiff:
-    """The 1-point RANSAC for the direction of translation with the rotation fixed."""
-    th_k = col_k * COLUMN_RAD
-    th_i = col_i * COLUMN_RAD + rotation
-    dth = (th_i - th_k + np.pi) % (2.0 * np.pi) - np.pi
-    ok = np.abs(dth) < np.radians(75.0)
-    r = v_k / v_i
-    ok &= (r > 0.25) & (r < 4.0)
+    """The 1-point RANSAC for the direction of translation with the rotation fixed, over the
+    matches ``ok`` (:meth:`_Bearings.agreeing`)."""
     n_match = int(ok.sum())
     if n_match < 3:
         return PoseDiff(rotation, float("nan"), n_match, 0, 0.0, float("inf"), False, False)
-    u_k = np.column_stack([np.cos(th_k[ok]), np.sin(th_k[ok])])
-    u_i = np.column_stack([np.cos(th_i[ok]), np.sin(th_i[ok])])
+    th_i = bearings.th_i[ok] + rotation
+    r = bearings.r
+    u_k = bearings.u_k[ok]
+    u_i = np.column_stack([np.cos(th_i), np.sin(th_i)])
     vec = u_k - r[ok, None] * u_i  # t / rho_k per match
-    size = np.linalg.norm(vec, axis=1)
+    size = np.sqrt((vec * vec).sum(axis=1))
     informative = size > MIN_PARALLAX
     n_inf = int(informative.sum())
-    median = float(np.median(size))
+    median = _median(size)
     if median < AT_VIEW_PARALLAX and n_match >= min_inliers:
         close = int((size < MIN_PARALLAX).sum())
         return PoseDiff(
@@ -475,7 +660,7 @@ def _direction_given_rotation(
     hyp = vec_inf / size[informative, None]
     cos_tol = np.cos(np.radians(INLIER_DEG))
     agree = (hyp @ hyp.T) > cos_tol
-    inl = agree[int(np.argmax(agree.sum(axis=1)))]
+    inl = agree[int(np.argmax(np.count_nonzero(agree, axis=1)))]
     total = vec_inf[inl].sum(axis=0)
     inl = (hyp @ (total / (np.linalg.norm(total) + 1e-12))) > cos_tol  # one refinement
     if inl.any():
@@ -488,7 +673,7 @@ def _direction_given_rotation(
         matches=n_match,
         inliers=n_in,
         fraction=float(fraction),
-        parallax=float(np.median(size[informative][inl])) if n_in else float("inf"),
+        parallax=_median(size[informative][inl]) if n_in else float("inf"),
         at_view=False,
         feasible=bool(n_in >= min_inliers and fraction >= min_fraction),
     )
@@ -507,7 +692,7 @@ def distance_along(
     """
     if len(view.points) < 8 or len(current.points) < 8 or not np.isfinite(direction):
         return float("nan"), 0.0, float("inf")
-    coarse, fine = current.fields()
+    coarse, fine = current.padded_fields()
     pts = _rotate(view.points, rotation)
     unit = np.array([np.cos(direction), np.sin(direction)], dtype=np.float32)
     hyps = SCALES[:, None] * unit[None]
@@ -548,27 +733,48 @@ def pose_difference(
         min_inliers, min_fraction: the feasibility test (see the module docstring).
 
     Returns:
-        The estimate with its reliability (see :class:`PoseDiff`); well under 1 ms.
+        The estimate with its reliability (see :class:`PoseDiff`); about 1 ms.
     """
-    rotation, _peak = estimate_rotation(view, current)
-    nothing = PoseDiff(rotation, float("nan"), 0, 0, 0.0, float("inf"), False, False)
     if len(view.descriptors) < 2 or len(current.descriptors) < 2:
-        return nothing
-    qi, ti = match_features(current, view)
+        qi = ti = np.zeros(0, np.int64)
+    else:
+        qi, ti = match_features(current, view)
+    return _pose_from_matches(view, current, qi, ti, min_inliers, min_fraction)
+
+
+def _pose_from_matches(
+    view: PanoramaFeatures,
+    current: PanoramaFeatures,
+    qi: np.ndarray,
+    ti: np.ndarray,
+    min_inliers: int,
+    min_fraction: float,
+) -> PoseDiff:
+    """:func:`pose_difference` given the matches ``(qi, ti)`` of :func:`match_features`
+    (indices into ``current`` and ``view``; empty when either has fewer than 2 features)."""
+    corr = _profile_correlation(view, current)
+    rotation, _peak = _rotation_from_correlation(corr / view.profile.shape[0])
+    nothing = PoseDiff(rotation, float("nan"), 0, 0, 0.0, float("inf"), False, False)
     if len(qi) == 0:
         return nothing
     v_k, v_i = current.rows[qi], view.rows[ti]
     ok = (np.abs(v_k) >= MIN_ROW_OFFSET_PX) & (np.abs(v_i) >= MIN_ROW_OFFSET_PX)
     ok &= np.sign(v_k) == np.sign(v_i)
     col_k, col_i = current.columns[qi][ok], view.columns[ti][ok]
-    v_k, v_i = v_k[ok], v_i[ok]
+    bearings = _Bearings.of(col_k, col_i, v_k[ok], v_i[ok])
     best = nothing
     tried: list[float] = []
-    for rot in _rotation_candidates(view, current, col_k, col_i):
+    for rot in _rotation_candidates(corr, col_k, col_i):
         if any(abs((rot - t + np.pi) % (2.0 * np.pi) - np.pi) < np.radians(1.0) for t in tried):
             continue
         tried.append(rot)
-        est = _direction_given_rotation(rot, col_k, col_i, v_k, v_i, min_inliers, min_fraction)
+        agree = bearings.agreeing(rot)
+        n_match = int(agree.sum())
+        # A rotation's estimate has at most n_match inliers and is feasible only with
+        # n_match >= min_inliers: skip those that cannot win the comparison below.
+        if n_match <= best.inliers and (best.feasible or n_match < min_inliers):
+            continue
+        est = _direction_given_rotation(rot, bearings, agree, min_inliers, min_fraction)
         if (est.feasible, est.inliers) > (best.feasible, best.inliers):
             best = est
     return _with_geometry(view, current, best)
@@ -634,7 +840,9 @@ def scan(
     """The feasible stored views for the current panorama (paper's equation (2)).
 
     The views are ranked by signature distance (one (V, S) matrix-vector product) and only
-    the ``top_k`` nearest are verified with :func:`pose_difference`.
+    the ``top_k`` nearest are verified with :func:`pose_difference`; a candidate with fewer
+    feature matches than :data:`MIN_INLIERS` is dropped right after matching (it cannot be
+    feasible), which gives the same views and estimates.
 
     Returns:
         view index -> estimate, for the feasible views only.
@@ -646,8 +854,16 @@ def scan(
     k = min(top_k, n)
     cand = np.argpartition(-score, k - 1)[:k] if k < n else np.arange(n)
     out: dict[int, PoseDiff] = {}
+    if len(current.descriptors) < 2:
+        return out
     for i in cand:
-        d = pose_difference(index.features[int(i)], current)
+        view = index.features[int(i)]
+        if len(view.descriptors) < 2:
+            continue
+        qi, ti = match_features(current, view)
+        if len(qi) < MIN_INLIERS:  # a feasible estimate has at least MIN_INLIERS matches
+            continue
+        d = _pose_from_matches(view, current, qi, ti, MIN_INLIERS, MIN_INLIER_FRACTION)
         if d.feasible:
             out[int(i)] = d
     return out
