@@ -18,7 +18,10 @@ only calibration used):
 3. **Reliability.** The number of RANSAC inliers and their fraction. A pair is *feasible*
    (the current pose lies in the view's area X_i) when there are at least
    :data:`MIN_INLIERS` inliers making at least :data:`MIN_INLIER_FRACTION` of the informative
-   matches -- or when the matched features show no parallax (see 5).
+   matches -- or when the matched features show no parallax (see 5). A pair the features
+   reject is feasible still when the column-profile check of :mod:`core.views.columns`
+   (wall appearance at known ranges, no features) verifies a pose for it
+   (:data:`COLUMN_CHECK`); its rotation, direction and distance are then the check's.
 4. **Distance, from dense column ranges.** The floor is flat and every wall, door or can
    stands on it, so in each column the *floor edge* (the first pixel above the image bottom
    that is not its row's floor grey) lies ``v = f c / rho`` pixels below the horizon:
@@ -58,6 +61,8 @@ from dataclasses import dataclass, field, replace
 import cv2
 import numpy as np
 from scipy.ndimage import uniform_filter1d
+
+from core.views.columns import ColumnFeatures, column_features, column_pose_difference
 
 __all__ = [
     "INLIER_DEG",
@@ -119,6 +124,9 @@ MIN_GEOMETRY = 0.3
 MAX_CONFLICT = 0.1
 """Most stored outline points allowed inside the current free floor, over the inliers."""
 GEOMETRY_GATE = False
+COLUMN_CHECK = True
+"""Whether a pair the features reject may still be made feasible by the column-profile
+check (:mod:`core.views.columns`)."""
 """Whether the outline fit gates feasibility. Off: on the built-in map it rejected more
 true pairs than false ones (the free-floor test is noisy at door gaps and corners), so the
 distance is estimated but the feature test alone decides."""
@@ -161,6 +169,7 @@ class PanoramaFeatures:
         points: (M, 2) float32 the floor outline in the robot frame (camera heights).
         detail_fft: (W // 2 + 1,) complex128 real FFT of the high-passed, unit-norm mean
             column profile: the place's fine structure with the slow lighting removed.
+        wall_columns: the column profiles at known ranges (:mod:`core.views.columns`).
     """
 
     profile: np.ndarray
@@ -176,6 +185,7 @@ class PanoramaFeatures:
     detail_fft: np.ndarray | None = None
     _fields: dict = field(default_factory=dict, compare=False, repr=False)
     """What is built once on demand: the score fields and the Hamming operands."""
+    wall_columns: ColumnFeatures | None = None
 
     def fields(self) -> tuple[np.ndarray, np.ndarray]:
         """(coarse, fine) (2 FIELD_HALF, 2 FIELD_HALF) float32 score fields of the floor
@@ -407,7 +417,7 @@ def extract_features(panorama: np.ndarray) -> PanoramaFeatures:
     pts = np.column_stack([rho[ok] * _COS[ok], rho[ok] * _SIN[ok]]).astype(np.float32)
     return PanoramaFeatures(
         prof.astype(np.float32), fft, mag, cols, rows, desc, bits, popcount, rho, pts,
-        _detail_fft(panorama), {"r": right},
+        _detail_fft(panorama), {"r": right}, column_features(panorama, rho),
     )
 
 
@@ -756,7 +766,7 @@ def _pose_from_matches(
     rotation, _peak = _rotation_from_correlation(corr / view.profile.shape[0])
     nothing = PoseDiff(rotation, float("nan"), 0, 0, 0.0, float("inf"), False, False)
     if len(qi) == 0:
-        return nothing
+        return _with_columns(view, current, nothing)
     v_k, v_i = current.rows[qi], view.rows[ti]
     ok = (np.abs(v_k) >= MIN_ROW_OFFSET_PX) & (np.abs(v_i) >= MIN_ROW_OFFSET_PX)
     ok &= np.sign(v_k) == np.sign(v_i)
@@ -777,7 +787,34 @@ def _pose_from_matches(
         est = _direction_given_rotation(rot, bearings, agree, min_inliers, min_fraction)
         if (est.feasible, est.inliers) > (best.feasible, best.inliers):
             best = est
-    return _with_geometry(view, current, best)
+    return _with_columns(view, current, _with_geometry(view, current, best))
+
+
+def _with_columns(view: PanoramaFeatures, current: PanoramaFeatures, est: PoseDiff) -> PoseDiff:
+    """``est`` if it is feasible; otherwise the column-profile estimate
+    (:mod:`core.views.columns`) where that one is feasible: its rotation, direction and
+    distance, with its agreeing columns as ``inliers`` and agreeing over geometric columns
+    as ``fraction``."""
+    if est.feasible or not COLUMN_CHECK:
+        return est
+    if view.wall_columns is None or current.wall_columns is None:
+        return est
+    col = column_pose_difference(view.wall_columns, current.wall_columns)
+    if col is None or not col.feasible:
+        return est
+    dist = float(np.hypot(*col.translation))
+    at = bool(dist < AT_VIEW_DISTANCE and view_similarity(view, current) >= AT_VIEW_SIMILARITY)
+    direction = float(np.arctan2(col.translation[1], col.translation[0]))
+    return replace(
+        est,
+        rotation=col.rotation,
+        direction=float("nan") if at else direction,
+        inliers=col.agreeing,
+        fraction=col.agreeing / max(col.geometric, 1),
+        at_view=at,
+        feasible=True,
+        distance=dist,
+    )
 
 
 def _with_geometry(view: PanoramaFeatures, current: PanoramaFeatures, est: PoseDiff) -> PoseDiff:
@@ -861,9 +898,11 @@ def scan(
         if len(view.descriptors) < 2:
             continue
         qi, ti = match_features(current, view)
-        if len(qi) < MIN_INLIERS:  # a feasible estimate has at least MIN_INLIERS matches
-            continue
-        d = _pose_from_matches(view, current, qi, ti, MIN_INLIERS, MIN_INLIER_FRACTION)
+        if len(qi) < MIN_INLIERS:  # the features cannot make it feasible; the columns may
+            none = PoseDiff(0.0, float("nan"), len(qi), 0, 0.0, float("inf"), False, False)
+            d = _with_columns(view, current, none)
+        else:
+            d = _pose_from_matches(view, current, qi, ti, MIN_INLIERS, MIN_INLIER_FRACTION)
         if d.feasible:
             out[int(i)] = d
     return out

@@ -1,0 +1,227 @@
+"""A second pose-difference estimate from column profiles at known ranges (no features).
+
+The floor is flat and every wall stands on it, so each panorama column with a known range
+(:func:`core.views.posediff.column_ranges`, camera heights) is a wall point
+``(rho cos phi, rho sin phi)`` in the robot frame. Its appearance is read at fixed heights on
+the wall, ``z`` = 0.2 .. 1.95 camera heights (row offset ``v = (1 - z) f / rho`` below the
+horizon), as ``log(grey + 8)`` minus its mean: a *column profile* that looks the same from
+any distance and under a global change of brightness. The skirting (``z`` < 0.2) is left out:
+it makes every column look structured.
+
+Estimate (:func:`column_pose_difference`):
+
+1. **Correspondences.** Every second structured column of the current panorama (known range,
+   profile RMS above :data:`MIN_STRUCTURE`) is paired with its 3 nearest stored columns by
+   profile distance, kept below :data:`MATCH_RMS`.
+2. **Votes.** Each pair ``(p stored, q current)`` votes ``t = q - R(rot) p`` for 120 rotations
+   (3 degrees apart) on a 65 x 65 grid of 0.4 camera heights; one vote per current column and
+   cell. The 24 most voted cells, scored by their 3 x 3 x 3 neighbourhood, give up to 4 peaks.
+3. **Verification.** Every stored column with a known range is mapped by a peak's
+   ``(rot, t)``; it *fits* where the current range in its predicted column agrees within 10%
+   (``geometric``, counted as distinct current columns) and *agrees* where the profiles match
+   too and either side is structured (``agreeing``). One Procrustes refit on the agreeing
+   pairs is kept if it agrees more.
+4. **Feasible** when the best peak has at least :data:`MIN_AGREEING` agreeing and
+   :data:`MIN_GEOMETRIC` geometric columns. ``t`` is the stored view's position in the
+   current frame: the direction and the distance (camera heights); ``rot`` is
+   ``theta_i - theta_k``.
+
+On the built-in map, over 28,044 capture pairs, this check OR the feature gate makes 0.74 of
+the line-of-sight pairs 3.5-5 m apart feasible (the feature gate alone: 0.27) at the same rate
+of false feasibility (3.5%), for about 1.6 ms per pair. The thresholds were chosen on those
+pairs.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+__all__ = [
+    "ColumnFeatures",
+    "MIN_AGREEING",
+    "MIN_GEOMETRIC",
+    "column_features",
+    "column_pose_difference",
+]
+
+WIDTH, HEIGHT = 720, 120
+FOCAL_PX = 0.5 * HEIGHT / np.tan(np.radians(60.0) / 2.0)
+COLUMN_RAD = 2.0 * np.pi / WIDTH
+WALL_HEIGHTS = np.linspace(0.2, 1.95, 18)
+"""Heights on the wall (camera heights) at which a column's profile is read."""
+MIN_STRUCTURE = 0.08
+"""Profile RMS (log grey) above which a column takes part in the correspondences."""
+MIN_STRUCTURE_VERIFY = 0.03
+"""Profile RMS above which an agreeing column counts in the verification."""
+MATCH_RMS = 0.06
+"""Largest RMS profile difference of two corresponding columns."""
+RANGE_TOL = 0.1
+"""Largest ``|log(rho_observed / rho_predicted)|`` of a geometric fit."""
+MIN_AGREEING = 70
+MIN_GEOMETRIC = 200
+N_ROT, CELL, HALF = 120, 0.4, 32
+"""Rotation bins, translation cell (camera heights) and half-width (cells) of the votes."""
+_NB = 2 * HALF + 1
+_TH = np.arange(N_ROT) * (2.0 * np.pi / N_ROT)
+_CT, _ST = np.cos(_TH)[:, None], np.sin(_TH)[:, None]
+_COS = np.cos(np.arange(WIDTH) * COLUMN_RAD)
+_SIN = np.sin(np.arange(WIDTH) * COLUMN_RAD)
+
+
+@dataclass(frozen=True)
+class ColumnFeatures:
+    """One panorama's columns for :func:`column_pose_difference` (~0.5 ms to build).
+
+    Attributes:
+        rho: (W,) float64 range per column, camera heights (NaN unknown).
+        known: (W,) bool, ``rho`` is known.
+        profiles: (W, Z) float32 column profiles (zero where the range is unknown).
+        xy: (W, 2) float64 wall points in the robot frame, camera heights.
+        structured: (W,) bool, known and profile RMS above :data:`MIN_STRUCTURE_VERIFY`.
+        chosen: (C,) int64 the columns used for correspondences.
+    """
+
+    rho: np.ndarray
+    known: np.ndarray
+    profiles: np.ndarray
+    xy: np.ndarray
+    structured: np.ndarray
+    chosen: np.ndarray
+
+    @property
+    def chosen_profiles(self) -> np.ndarray:
+        """(C, Z) profiles of the chosen columns."""
+        return self.profiles[self.chosen]
+
+
+def column_features(panorama: np.ndarray, rho: np.ndarray) -> ColumnFeatures:
+    """Column profiles of a (120, 720) uint8 panorama with its (720,) ranges ``rho``."""
+    rho = np.asarray(rho, dtype=np.float64)
+    known = np.isfinite(rho)
+    v = (1.0 - WALL_HEIGHTS[None, :]) * FOCAL_PX / np.where(known, rho, 1.0)[:, None]
+    rows = np.clip(np.rint(v + HEIGHT / 2 - 0.5).astype(np.intp), 0, HEIGHT - 1)
+    logs = np.log(panorama.astype(np.float32) + 8.0)
+    prof = logs[rows, np.arange(WIDTH)[:, None]]  # (W, Z)
+    prof -= prof.mean(axis=1, keepdims=True)
+    prof[~known] = 0.0
+    rms = np.sqrt((prof**2).mean(axis=1))
+    chosen = np.flatnonzero(known & (rms > MIN_STRUCTURE))
+    xy = np.column_stack([np.where(known, rho, 0.0) * _COS, np.where(known, rho, 0.0) * _SIN])
+    return ColumnFeatures(
+        rho, known, prof.astype(np.float32), xy, known & (rms > MIN_STRUCTURE_VERIFY),
+        chosen[chosen % 2 == 0],
+    )  # fmt: skip
+
+
+def _peaks(view: ColumnFeatures, cur: ColumnFeatures) -> list[tuple[float, np.ndarray]]:
+    """Up to 4 ``(rotation, t)`` hypotheses voted by the column correspondences."""
+    a, b = cur.chosen, view.chosen
+    if len(a) < 3 or len(b) < 3:
+        return []
+    pa, pb = cur.chosen_profiles, view.chosen_profiles
+    dist = (pa**2).sum(1)[:, None] + (pb**2).sum(1)[None] - 2.0 * pa @ pb.T
+    m = min(3, len(b))
+    near = np.argpartition(dist, m - 1, axis=1)[:, :m]
+    good = (np.take_along_axis(dist, near, 1) < len(WALL_HEIGHTS) * MATCH_RMS**2).ravel()
+    ia = np.repeat(np.arange(len(a)), m)[good]
+    ib = near.ravel()[good]
+    if len(ia) < 3:
+        return []
+    q, p = cur.xy[a[ia]], view.xy[b[ib]]
+    gx = np.rint((q[None, :, 0] - (_CT * p[None, :, 0] - _ST * p[None, :, 1])) / CELL)
+    gy = np.rint((q[None, :, 1] - (_ST * p[None, :, 0] + _CT * p[None, :, 1])) / CELL)
+    gx, gy = gx.astype(np.int64) + HALF, gy.astype(np.int64) + HALF
+    inside = (gx >= 0) & (gx < _NB) & (gy >= 0) & (gy < _NB)
+    cell = (np.arange(N_ROT)[:, None] * _NB + gy) * _NB + gx
+    voted = np.unique((cell * len(a) + ia[None])[inside]) // len(a)  # one per column and cell
+    votes = np.bincount(voted, minlength=N_ROT * _NB * _NB)
+    cells = np.unique(voted)
+    top = cells[np.argpartition(votes[cells], -24)[-24:]] if len(cells) > 24 else cells
+    r0, y0, x0 = np.unravel_index(top, (N_ROT, _NB, _NB))
+    grid = votes.reshape(N_ROT, _NB, _NB)
+    score = np.zeros(len(top))
+    for dr in (-1, 0, 1):
+        for dy in (-1, 0, 1):
+            for dx in (-1, 0, 1):
+                score += grid[(r0 + dr) % N_ROT, np.clip(y0 + dy, 0, _NB - 1),
+                              np.clip(x0 + dx, 0, _NB - 1)]  # fmt: skip
+    out: list[tuple[float, np.ndarray]] = []
+    for j in np.argsort(-score, kind="stable"):
+        if len(out) >= 4 or score[j] <= 0:
+            break
+        rot = float(_TH[r0[j]])
+        t = np.array([(x0[j] - HALF) * CELL, (y0[j] - HALF) * CELL])
+        if any(abs((rot - o + np.pi) % (2 * np.pi) - np.pi) < 0.1 and np.hypot(*(t - ot)) < 1.2
+               for o, ot in out):  # fmt: skip
+            continue
+        out.append((rot, t))
+    return out
+
+
+def _verify(
+    view: ColumnFeatures, cur: ColumnFeatures, rot: float, t: np.ndarray
+) -> tuple[int, int, np.ndarray, np.ndarray]:
+    """(geometric, agreeing, stored points, current points of the agreeing pairs)."""
+    idx = np.flatnonzero(view.known)
+    p = view.xy[idx]
+    c, s = np.cos(rot), np.sin(rot)
+    qx = c * p[:, 0] - s * p[:, 1] + t[0]
+    qy = s * p[:, 0] + c * p[:, 1] + t[1]
+    col = np.rint(np.arctan2(qy, qx) / COLUMN_RAD).astype(np.int64) % WIDTH
+    seen = cur.known[col]
+    ratio = np.hypot(qx, qy) / np.where(seen, cur.rho[col], 1.0)
+    fits = np.flatnonzero(seen & (np.abs(np.log(np.maximum(ratio, 1e-9))) < RANGE_TOL))
+    cols = col[fits]
+    diff = ((view.profiles[idx[fits]] - cur.profiles[cols]) ** 2).mean(axis=1)
+    agree = (diff < MATCH_RMS**2) & (view.structured[idx[fits]] | cur.structured[cols])
+    geometric = len(np.unique(cols))
+    agreeing = len(np.unique(cols[agree]))
+    return geometric, agreeing, p[fits[agree]], cur.xy[cols[agree]]
+
+
+def _procrustes(p: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray]:
+    """The 2-D rotation and translation taking points ``p`` (n, 2) onto ``q`` (n, 2)."""
+    pc, qc = p.mean(axis=0), q.mean(axis=0)
+    pp, qq = p - pc, q - qc
+    rot = float(np.arctan2((pp[:, 0] * qq[:, 1] - pp[:, 1] * qq[:, 0]).sum(), (pp * qq).sum()))
+    c, s = np.cos(rot), np.sin(rot)
+    return rot, qc - np.array([c * pc[0] - s * pc[1], s * pc[0] + c * pc[1]])
+
+
+@dataclass(frozen=True)
+class ColumnEstimate:
+    """The best column hypothesis.
+
+    Attributes:
+        rotation: theta_i - theta_k, radians in [-pi, pi).
+        translation: (2,) the stored view's position in the current frame, camera heights.
+        geometric, agreeing: the verification counts (see the module docstring).
+    """
+
+    rotation: float
+    translation: np.ndarray
+    geometric: int
+    agreeing: int
+
+    @property
+    def feasible(self) -> bool:
+        return self.agreeing >= MIN_AGREEING and self.geometric >= MIN_GEOMETRIC
+
+
+def column_pose_difference(view: ColumnFeatures, current: ColumnFeatures) -> ColumnEstimate | None:
+    """The best verified ``(rotation, translation)`` of ``view`` seen from ``current``, or
+    None when no hypothesis was voted (about 1.6 ms)."""
+    best: ColumnEstimate | None = None
+    for rot, t in _peaks(view, current):
+        geometric, agreeing, p, q = _verify(view, current, rot, t)
+        if agreeing >= 6:
+            rot2, t2 = _procrustes(p, q)
+            g2, a2, _, _ = _verify(view, current, rot2, t2)
+            if a2 > agreeing:
+                rot, t, geometric, agreeing = rot2, t2, g2, a2
+        if best is None or agreeing > best.agreeing:
+            rot = float((rot + np.pi) % (2.0 * np.pi) - np.pi)
+            best = ColumnEstimate(rot, np.asarray(t, dtype=np.float64), geometric, agreeing)
+    return best

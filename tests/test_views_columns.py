@@ -1,0 +1,78 @@
+"""The column-profile pose difference on rendered panoramas with known poses."""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from core.geometry import cast_rays
+from core.sim.camera import render_panorama
+from core.sim.lighting import Lighting
+from core.views.columns import ColumnEstimate, column_features, column_pose_difference
+from core.views.posediff import column_ranges
+from core.world import load_world
+
+
+@pytest.fixture(scope="module")
+def world():
+    return load_world()
+
+
+def _columns(world, pose):
+    pan = render_panorama(world, pose, Lighting.neutral())
+    return column_features(pan, column_ranges(pan))
+
+
+def _wrap(a):
+    return (a + np.pi) % (2 * np.pi) - np.pi
+
+
+def _in_sight(world, a, b) -> bool:
+    d = np.asarray(b[:2]) - np.asarray(a[:2])
+    dist = float(np.hypot(*d))
+    hit = cast_rays(np.asarray(a[:2]), (d / dist)[None], world.segments.a, world.segments.b,
+                    max_range=dist)  # fmt: skip
+    return not np.isfinite(hit.distance[0])
+
+
+def test_recovers_rotation_direction_and_distance_in_a_room(world):
+    """4 m apart in room A, turned by 1 rad: the stored view's position and
+    heading come back from the columns alone."""
+    stored, current = (12.5, 9.0, 0.5), (8.7, 7.8, -0.5)
+    est = column_pose_difference(_columns(world, stored), _columns(world, current))
+    assert isinstance(est, ColumnEstimate) and est.feasible
+    d = np.subtract(stored[:2], current[:2])
+    assert abs(_wrap(est.rotation - (stored[2] - current[2]))) < np.radians(6)
+    truth = np.arctan2(d[1], d[0]) - current[2]
+    direction = np.arctan2(est.translation[1], est.translation[0])
+    assert abs(_wrap(direction - truth)) < np.radians(10)
+    # camera heights: the camera is 1 m above the floor in render_panorama
+    assert np.hypot(*est.translation) == pytest.approx(np.hypot(*d), rel=0.15)
+
+
+def test_feasible_pairs_are_in_sight_and_point_the_right_way(world):
+    """Over random pose pairs up to 8 m apart, most pairs in sight 1-5 m apart are feasible,
+    and nearly every feasible pair is in sight with a direction within 45 degrees."""
+    rng = np.random.default_rng(3)
+    xy = np.asarray(world.nodes.xy, dtype=np.float64)
+    feasible = wrong = near_sight = near_found = 0
+    for _ in range(160):
+        i, j = rng.integers(len(xy), size=2)
+        dist = float(np.hypot(*(xy[j] - xy[i])))
+        if not 1.0 <= dist <= 8.0:
+            continue
+        a = (*xy[i], rng.uniform(-np.pi, np.pi))
+        b = (*xy[j], rng.uniform(-np.pi, np.pi))
+        sight = _in_sight(world, a, b)
+        est = column_pose_difference(_columns(world, b), _columns(world, a))
+        ok = est is not None and est.feasible
+        if sight and dist <= 5.0:
+            near_sight += 1
+            near_found += ok
+        if ok:
+            feasible += 1
+            truth = np.arctan2(b[1] - a[1], b[0] - a[0]) - a[2]
+            got = np.arctan2(est.translation[1], est.translation[0])
+            wrong += (not sight) or abs(_wrap(got - truth)) > np.radians(45)
+    assert near_sight >= 10 and near_found / near_sight >= 0.5
+    assert feasible >= 10 and wrong / feasible <= 0.1
