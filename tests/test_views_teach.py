@@ -4,9 +4,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from core.geometry import cast_rays
+from core.experiments.teach import oracle_estimates
 from core.views.capture import capture_grid, choose_stored_views, doorway_poses
-from core.views.posediff import PoseDiff
 from core.views.td import TDParams
 from core.views.teacher import EmulatedTeacher
 from core.views.training import build_view_world, destination_mask, greedy_success, train_task
@@ -14,27 +13,28 @@ from core.views.values import init_values
 from core.world import load_world
 
 
+def test_oracle_areas_are_line_of_sight_within_the_radius():
+    world = load_world()
+    cap = capture_grid(world, np.random.default_rng(0))
+    xy = cap.poses[:, :2]
+
+    def at(x: float, y: float) -> int:
+        return int(np.argmin(np.linalg.norm(xy - np.array([x, y]), axis=1)))
+
+    views = np.array([at(10, 4)])  # in the south corridor
+    estimate = oracle_estimates(world, cap, views, 8.0)
+    assert estimate(at(16, 4), 0).feasible  # 6 m along the corridor
+    assert not estimate(at(20, 4), 0).feasible  # 10 m: beyond the radius
+    assert not estimate(at(10, 8), 0).feasible  # in room A, behind its south wall
+    assert estimate(at(10, 4), 0).at_view
+
+
 def test_teaching_with_ideal_areas_reaches_the_room():
     world = load_world()
     cap = capture_grid(world, np.random.default_rng(0))
     doors = doorway_poses(world, cap.poses[:, :2])
     views = choose_stored_views(cap.poses[:, :2], 43, np.random.default_rng(1), include=doors)
-    p = cap.poses
-
-    def oracle(s: int, v: int) -> PoseDiff:  # areas X_i: visible within 8 m
-        delta = p[views[v], :2] - p[s, :2]
-        dist = float(np.hypot(*delta))
-        if dist < 1e-9:
-            return PoseDiff(0.0, float("nan"), 1, 1, 1.0, 0.0, True, True)
-        hit = cast_rays(
-            p[s, :2], (delta / dist)[None], world.segments.a, world.segments.b, max_range=dist
-        )
-        ok = not np.isfinite(hit.distance[0]) and dist <= 8.0
-        return PoseDiff(
-            0.0, float(np.arctan2(delta[1], delta[0]) - p[s, 2]), 1, 1, 1.0, 0.0, False, ok
-        )
-
-    vw = build_view_world(cap, views, oracle)
+    vw = build_view_world(cap, views, oracle_estimates(world, cap, views, 8.0))
     teacher = EmulatedTeacher(world, "A")
     dest = destination_mask(vw, teacher)
     before = greedy_success(vw, init_values(1, len(views), np.random.default_rng(9))[0], dest)
