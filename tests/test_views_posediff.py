@@ -117,7 +117,8 @@ def _rendered_features(world, count, seed):
 def test_match_features_equals_opencv_cross_check(world):
     import cv2
 
-    from core.views.posediff import MAX_HAMMING, match_features
+    from core.views.hamming import MAX_HAMMING
+    from core.views.posediff import match_features
 
     feats = _rendered_features(world, 8, seed=5)
     bf = cv2.BFMatcher(cv2.NORM_HAMMING, crossCheck=True)
@@ -165,7 +166,7 @@ def test_score_fields_equal_the_whole_grid_reference(world):
     erosion give the same fields as the plain computation over the whole grid."""
     import cv2
 
-    from core.views import posediff as pd
+    from core.views import outline as pd
 
     def reference(rho):
         n = 2 * pd.FIELD_HALF

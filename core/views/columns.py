@@ -1,7 +1,7 @@
 """A second pose-difference estimate from column profiles at known ranges (no features).
 
 The floor is flat and every wall stands on it, so each panorama column with a known range
-(:func:`core.views.posediff.column_ranges`, camera heights) is a wall point
+(:func:`core.views.outline.column_ranges`, camera heights) is a wall point
 ``(rho cos phi, rho sin phi)`` in the robot frame. Its appearance is read at fixed heights on
 the wall, ``z`` = 0.2 .. 1.95 camera heights (row offset ``v = (1 - z) f / rho`` below the
 horizon), as ``log(grey + 8)`` minus its mean: a *column profile* that looks the same from
@@ -38,7 +38,10 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.views.panorama import COLUMN_RAD, FOCAL_PX, HEIGHT, WIDTH
+
 __all__ = [
+    "ColumnEstimate",
     "ColumnFeatures",
     "MIN_AGREEING",
     "MIN_GEOMETRIC",
@@ -46,9 +49,6 @@ __all__ = [
     "column_pose_difference",
 ]
 
-WIDTH, HEIGHT = 720, 120
-FOCAL_PX = 0.5 * HEIGHT / np.tan(np.radians(60.0) / 2.0)
-COLUMN_RAD = 2.0 * np.pi / WIDTH
 WALL_HEIGHTS = np.linspace(0.2, 1.95, 18)
 """Heights on the wall (camera heights) at which a column's profile is read."""
 MIN_STRUCTURE = 0.08

@@ -29,7 +29,8 @@ only calibration used):
    is never needed). The ranges make a 2-D outline of the visible floor. The stored view's
    outline, turned by the rotation, is slid along the estimated direction over a score
    field of the current outline (distance transform of the outline, minus a penalty inside
-   the floor seen as free): the best offset is the distance (:func:`distance_along`).
+   the floor seen as free): the best offset is the distance (:func:`distance_along`; the
+   outline itself is :mod:`core.views.outline`).
 5. **At the view.** Little parallax means either the poses coincide or only far features
    matched (a corridor seen along its axis, whose floor outline also matches itself shifted
    along it). Only near-identical panoramas (lighting-free profile correlation at least
@@ -38,7 +39,8 @@ only calibration used):
    :data:`AT_VIEW_DISTANCE` and the panoramas are near-identical too (along a corridor
    the outline fits best at no shift wherever the view is).
 
-A cheap rotation-invariant signature (the magnitudes of the first :data:`SIGNATURE_HARMONICS`
+Hamming distances come from one matrix product (:mod:`core.views.hamming`). A cheap
+rotation-invariant signature (the magnitudes of the first :data:`SIGNATURE_HARMONICS`
 Fourier coefficients of the column profiles) ranks the stored views for a scan; only the
 best few are verified with features (:func:`scan`).
 
@@ -55,7 +57,6 @@ false ones).
 
 from __future__ import annotations
 
-import threading
 from dataclasses import dataclass, field, replace
 
 import cv2
@@ -63,6 +64,9 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 
 from core.views.columns import ColumnFeatures, column_features, column_pose_difference
+from core.views.hamming import ROW_CODE, hamming_right, mutual_nearest, scratch
+from core.views.outline import column_ranges, outline_points, score_fields, slide_outline
+from core.views.panorama import COLUMN_RAD, HEIGHT, WIDTH
 
 __all__ = [
     "INLIER_DEG",
@@ -83,10 +87,6 @@ __all__ = [
     "scan",
 ]
 
-WIDTH, HEIGHT = 720, 120
-FOCAL_PX = 0.5 * HEIGHT / np.tan(np.radians(60.0) / 2.0)
-"""Vertical focal length of the panorama (60 degree vertical field of view), pixels."""
-COLUMN_RAD = 2.0 * np.pi / WIDTH
 SIGNATURE_HARMONICS = 24
 PAD = 24
 """Columns copied from the other end before detecting features (the panorama wraps)."""
@@ -102,35 +102,18 @@ AT_VIEW_PARALLAX = 0.03
 """Median ``|u_k - r u_i|`` below which the two poses are taken to coincide."""
 
 
-FLOOR_TOL = 0
-"""Grey levels within which a pixel counts as its row's floor colour. The captures are
-noise-free and the floor has one exact grey per row, while the skirting can come within
-2 levels of it; so exact equality."""
-RHO_MAX = 12.0
-"""Ranges beyond this (floor edge < ~9 px, +-6% per pixel) are not used."""
-CELL = 0.1
-"""Score-field cell, camera heights."""
-FIELD_HALF = 128
-"""The score field covers +-FIELD_HALF cells (+-12.8 camera heights) around the pose."""
-COARSE_TOL = 0.6
-FINE_TOL = 0.22
-FREE_MARGIN = 0.35
-CONFLICT_WEIGHT = 1.5
-SCALES = np.arange(0.3, 10.01, 0.1, dtype=np.float32)
-"""Distances (camera heights) tried along the estimated direction."""
 MIN_GEOMETRY = 0.3
 """Fraction of the stored view's floor-outline points that must land on the current outline
 (at the best distance along the estimated direction) for a feasible pair."""
 MAX_CONFLICT = 0.1
 """Most stored outline points allowed inside the current free floor, over the inliers."""
 GEOMETRY_GATE = False
-COLUMN_CHECK = True
-"""Whether a pair the features reject may still be made feasible by the column-profile
-check (:mod:`core.views.columns`)."""
 """Whether the outline fit gates feasibility. Off: on the built-in map it rejected more
 true pairs than false ones (the free-floor test is noisy at door gaps and corners), so the
 distance is estimated but the feature test alone decides."""
-"""Most stored outline points allowed inside the current free floor, over the inliers."""
+COLUMN_CHECK = True
+"""Whether a pair the features reject may still be made feasible by the column-profile
+check (:mod:`core.views.columns`)."""
 AT_VIEW_DISTANCE = 0.5
 """Estimated distance (camera heights) below which the robot is at the view."""
 
@@ -194,25 +177,25 @@ class PanoramaFeatures:
         return coarse[1:-1, 1:-1], fine[1:-1, 1:-1]
 
     def padded_fields(self) -> tuple[np.ndarray, np.ndarray]:
-        """:meth:`fields` inside a border of zeros one cell wide (what :func:`_gather`
-        reads), built once."""
+        """:meth:`fields` inside a border of zeros one cell wide (what
+        :func:`core.views.outline.gather` reads), built once."""
         if "f" not in self._fields:
-            self._fields["f"] = _score_fields(self.rho)
+            self._fields["f"] = score_fields(self.rho)
         return self._fields["f"]
 
     def hamming_left(self) -> np.ndarray:
-        """(F, 259) float32 ``C [-2 bits, 1, popcount, row / C]`` (C = :data:`_ROW_CODE`),
+        """(F, 259) float32 ``C [-2 bits, 1, popcount, row / C]`` (C = :data:`ROW_CODE`),
         built once: ``(a.hamming_left() @ b.hamming_right())[i, j]`` is ``C`` times the
         Hamming distance of ``a``'s feature ``i`` and ``b``'s ``j``, plus ``i``."""
         if "l" not in self._fields:
             n = len(self.bits)
-            if n > _ROW_CODE:
-                raise ValueError(f"at most {_ROW_CODE} features can be matched, got {n}")
+            if n > ROW_CODE:
+                raise ValueError(f"at most {ROW_CODE} features can be matched, got {n}")
             left = np.empty((n, self.bits.shape[1] + 3), np.float32)
             left[:, :-3] = self.bits
-            left[:, :-3] *= -2.0 * _ROW_CODE
-            left[:, -3] = _ROW_CODE
-            left[:, -2] = self.popcount * _ROW_CODE
+            left[:, :-3] *= -2.0 * ROW_CODE
+            left[:, -3] = ROW_CODE
+            left[:, -2] = self.popcount * ROW_CODE
             left[:, -1] = np.arange(n)
             self._fields["l"] = left
         return self._fields["l"]
@@ -222,7 +205,7 @@ class PanoramaFeatures:
         :meth:`hamming_left`); from :func:`extract_features` it holds ``bits`` and
         ``popcount`` themselves."""
         if "r" not in self._fields:
-            self._fields["r"] = _hamming_right(self.bits)
+            self._fields["r"] = hamming_right(self.bits)
         return self._fields["r"]
 
 
@@ -265,132 +248,6 @@ def _profiles(panorama: np.ndarray) -> np.ndarray:
     return prof
 
 
-def column_ranges(panorama: np.ndarray, tol: int = FLOOR_TOL) -> np.ndarray:
-    """Range per column from the floor edge, camera heights; NaN where the floor's edge is
-    below the image (a near wall) or the range exceeds :data:`RHO_MAX`.
-
-    Args:
-        panorama: (120, 720) uint8 grey panorama.
-        tol: grey levels within which a pixel matches its row's floor colour.
-    """
-    half = HEIGHT // 2
-    low = panorama[half:].astype(np.int16)  # (60, W), row offsets 0.5 .. 59.5
-    idx = (np.arange(half, dtype=np.int64)[:, None] * 256 + low).ravel()
-    mode = np.bincount(idx, minlength=half * 256).reshape(half, 256).argmax(axis=1)
-    floor = np.abs(low - mode[:, None].astype(np.int16)) <= tol
-    nonfloor_up = ~floor[::-1]  # row 0 = image bottom
-    run = np.where(nonfloor_up.any(axis=0), np.argmax(nonfloor_up, axis=0), half)
-    v = (half - run).astype(np.float64)  # edge offset below the horizon, pixels
-    with np.errstate(divide="ignore"):
-        rho = FOCAL_PX / v
-    rho[(run == 0) | (v <= 0) | (rho > RHO_MAX)] = np.nan
-    return rho.astype(np.float32)
-
-
-_COS = np.cos(np.arange(WIDTH) * COLUMN_RAD)
-_SIN = np.sin(np.arange(WIDTH) * COLUMN_RAD)
-
-
-def _score_fields(rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Coarse and fine score fields of a scan on a (2F, 2F) grid of CELL-sized cells, each
-    inside a border of zeros one cell wide: (2F + 2, 2F + 2) float32.
-
-    Score = closeness to the outline (1 on it, falling to 0 at the tolerance) minus
-    CONFLICT_WEIGHT where the cell lies more than FREE_MARGIN inside the seen free floor.
-    The closeness is evaluated only over the outline's bounding box grown by :data:`_REACH`
-    cells: farther cells are beyond both tolerances, where it is 0. (The distance transform
-    itself runs over the whole grid: OpenCV's float chamfer sums round differently in a
-    cropped image.)
-    """
-    n = 2 * FIELD_HALF
-    ok = np.isfinite(rho)
-    conflict = _free_floor_conflict(rho, ok)
-    coarse = np.zeros((n + 2, n + 2), np.float32)
-    fine = np.zeros((n + 2, n + 2), np.float32)
-    inner_coarse, inner_fine = coarse[1:-1, 1:-1], fine[1:-1, 1:-1]
-    np.subtract(0.0, conflict, out=inner_coarse)  # closeness 0 out of the outline's reach
-    np.subtract(0.0, conflict, out=inner_fine)
-    px = np.rint(rho[ok] * _COS[ok] / CELL + FIELD_HALF).astype(np.int64)
-    py = np.rint(rho[ok] * _SIN[ok] / CELL + FIELD_HALF).astype(np.int64)
-    inside = (px >= 0) & (px < n) & (py >= 0) & (py < n)
-    px, py = px[inside], py[inside]
-    if len(px) == 0:
-        return coarse, fine
-    occ = np.full((n, n), 255, np.uint8)
-    occ[py, px] = 0
-    x0, x1 = max(int(px.min()) - _REACH, 0), min(int(px.max()) + _REACH + 1, n)
-    y0, y1 = max(int(py.min()) - _REACH, 0), min(int(py.max()) + _REACH + 1, n)
-    box = (slice(y0, y1), slice(x0, x1))
-    dist = cv2.distanceTransform(occ, cv2.DIST_L2, 3)[box] * CELL
-    np.subtract(np.clip(1.0 - dist / COARSE_TOL, 0.0, None), conflict[box], out=inner_coarse[box])
-    np.subtract(
-        np.clip(1.0 - (dist / FINE_TOL) ** 2, 0.0, None), conflict[box], out=inner_fine[box]
-    )
-    return coarse, fine
-
-
-_CHAMFER_STEP = 0.955
-"""OpenCV's distance per horizontal or vertical step of ``DIST_L2`` with the 3x3 mask (the
-diagonal step is 1.3693), cells."""
-_REACH = int(np.ceil(max(COARSE_TOL, FINE_TOL) / CELL / _CHAMFER_STEP))
-"""Cells beyond which the outline's closeness is 0 in both fields: a cell this many steps
-(or more) from every outline cell has a distance of at least the larger tolerance."""
-
-
-def _free_floor_conflict(rho: np.ndarray, ok: np.ndarray) -> np.ndarray:
-    """(2F, 2F) float32: CONFLICT_WEIGHT where a cell lies more than FREE_MARGIN inside the
-    free floor seen (the polygon through the outline; near-wall columns claim nothing), else
-    0.
-
-    "More than FREE_MARGIN from every cell outside the polygon" (the 3x3 chamfer distance
-    transform, thresholded) is an erosion by the cells within FREE_MARGIN of one cell
-    (:func:`_margin_kernel`).
-    """
-    n = 2 * FIELD_HALF
-    r_free = np.where(ok, rho, 0.0)
-    poly = np.column_stack([r_free * _COS / CELL + FIELD_HALF, r_free * _SIN / CELL + FIELD_HALF])
-    free = np.zeros((n, n), np.uint8)
-    cv2.fillPoly(free, [np.rint(poly).astype(np.int32)], 255)
-    deep = cv2.erode(free, _MARGIN_KERNEL)  # the border counts as floor, as in the transform
-    return (deep > 0).astype(np.float32) * CONFLICT_WEIGHT
-
-
-def _margin_kernel() -> np.ndarray:
-    """(2R + 1, 2R + 1) uint8: 1 on the cells whose distance from the centre (OpenCV's
-    ``DIST_L2`` with the 3x3 mask, times CELL) is at most FREE_MARGIN."""
-    r = int(np.ceil(FREE_MARGIN / CELL / _CHAMFER_STEP)) + 1
-    seed = np.full((2 * r + 1, 2 * r + 1), 255, np.uint8)
-    seed[r, r] = 0
-    depth = cv2.distanceTransform(seed, cv2.DIST_L2, 3) * CELL
-    return (depth <= FREE_MARGIN).astype(np.uint8)
-
-
-_MARGIN_KERNEL = _margin_kernel()
-
-
-def _gather(padded: np.ndarray, pts: np.ndarray, hyp: np.ndarray) -> np.ndarray:
-    """Score of each translation hypothesis: (H, 2) hyps, (M, 2) points -> (H, M) values
-    of a (2F + 2, 2F + 2) field with a zero border (:meth:`PanoramaFeatures.padded_fields`);
-    cells off the field read 0."""
-    size = padded.shape[0]
-    cells = []
-    for axis in (0, 1):
-        g = pts[None, :, axis] + hyp[:, None, axis]
-        g *= 1.0 / CELL
-        g += FIELD_HALF
-        np.rint(g, out=g)
-        np.clip(g, -1, size - 2, out=g)  # off the field -> the border
-        g += 1.0
-        cells.append(g)
-    gx, gy = cells
-    gy *= size
-    gy += gx  # row-major index into the padded field: small integers, exact in float32
-    return padded.ravel()[gy.astype(np.intp)]
-
-
-def _rotate(pts: np.ndarray, rot: float) -> np.ndarray:
-    c, s = np.cos(rot), np.sin(rot)
-    return (pts @ np.array([[c, s], [-s, c]], dtype=np.float32)).astype(np.float32)
 
 
 def extract_features(panorama: np.ndarray) -> PanoramaFeatures:
@@ -410,11 +267,10 @@ def extract_features(panorama: np.ndarray) -> PanoramaFeatures:
         cols = pts[:, 0] - PAD
         keep = (cols >= 0) & (cols < WIDTH)
         cols, rows, desc = cols[keep], pts[keep, 1] + 0.5 - HEIGHT / 2.0, desc[keep]
-    right = _hamming_right(np.unpackbits(desc, axis=1))
+    right = hamming_right(np.unpackbits(desc, axis=1))
     bits, popcount = right[:-3].T, right[-3]
     rho = column_ranges(panorama)
-    ok = np.isfinite(rho)
-    pts = np.column_stack([rho[ok] * _COS[ok], rho[ok] * _SIN[ok]]).astype(np.float32)
+    pts = outline_points(rho)
     return PanoramaFeatures(
         prof.astype(np.float32), fft, mag, cols, rows, desc, bits, popcount, rho, pts,
         _detail_fft(panorama), {"r": right}, column_features(panorama, rho),
@@ -473,8 +329,6 @@ def _rotation_from_correlation(corr: np.ndarray) -> tuple[float, float]:
     return float(rotation), float(mid)
 
 
-MAX_HAMMING = 64
-"""Matches with more differing descriptor bits than this (of 256) are dropped."""
 
 
 def match_features(a: PanoramaFeatures, b: PanoramaFeatures) -> tuple[np.ndarray, np.ndarray]:
@@ -491,59 +345,9 @@ def match_features(a: PanoramaFeatures, b: PanoramaFeatures) -> tuple[np.ndarray
     """
     if len(a.descriptors) == 0 or len(b.descriptors) == 0:
         return np.zeros(0, np.int64), np.zeros(0, np.int64)
-    coded = _scratch(len(a.descriptors), len(b.descriptors))
+    coded = scratch(len(a.descriptors), len(b.descriptors))
     np.matmul(a.hamming_left(), b.hamming_right(), out=coded)
-    return _mutual_nearest(coded)
-
-
-_ROW_CODE = 1024
-"""Factor of the Hamming distance in the matching product, above the row index it carries
-(ORB keeps at most 1000 features; the codes stay below 2**20, exact in float32)."""
-
-
-_SCRATCH = threading.local()
-
-
-def _scratch(rows: int, cols: int) -> np.ndarray:
-    """A (rows, cols) float32 work array reused by the calls in this thread (a fresh one of
-    ~600 kB costs some 40 page faults per match). Valid until the next call."""
-    buf = getattr(_SCRATCH, "buf", None)
-    if buf is None or buf.size < rows * cols:
-        buf = _SCRATCH.buf = np.empty(max(rows * cols, 1 << 18), np.float32)
-    return buf[: rows * cols].reshape(rows, cols)
-
-
-def _hamming_right(bits: np.ndarray) -> np.ndarray:
-    """(259, F) float32: ``[bits, popcount, 1, 1]`` of (F, 256) descriptor bits (0 or 1),
-    transposed (a contiguous right operand multiplies a little faster).
-
-    With ``left = C [-2 x, 1, |x|, i / C]`` (:meth:`PanoramaFeatures.hamming_left`),
-    ``left . right = C (|x| + |y| - 2 x.y) + i``: the Hamming distance times C plus the
-    left feature's index, small integers, exact in float32.
-    """
-    out = np.empty((bits.shape[1] + 3, len(bits)), np.float32)
-    out[:-3] = bits.T
-    out[-3] = bits.sum(axis=1)
-    out[-2:] = 1.0
-    return out
-
-
-def _mutual_nearest(coded: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-    """Mutual nearest neighbours within :data:`MAX_HAMMING` (first index on ties, as
-    OpenCV's cross-check) from a (A, B) matrix of ``_ROW_CODE * distance + row``.
-
-    The row term is constant along a row, so a row's argmin is the distance's; a column's
-    minimum holds both its least distance and the first row that has it.
-
-    Returns:
-        (row indices ascending, their column indices), int64.
-    """
-    ab = np.argmin(coded, axis=1)
-    first_row = coded.min(axis=0).astype(np.int64) % _ROW_CODE  # (B,) nearest row per column
-    ia = np.arange(len(ab))
-    distance = coded[ia, ab].astype(np.int64) // _ROW_CODE
-    keep = (first_row[ab] == ia) & (distance <= MAX_HAMMING)
-    return ia[keep], ab[keep].astype(np.int64)
+    return mutual_nearest(coded)
 
 
 def _peaks(values: np.ndarray, count: int, guard: int) -> list[int]:
@@ -703,18 +507,7 @@ def distance_along(
     if len(view.points) < 8 or len(current.points) < 8 or not np.isfinite(direction):
         return float("nan"), 0.0, float("inf")
     coarse, fine = current.padded_fields()
-    pts = _rotate(view.points, rotation)
-    unit = np.array([np.cos(direction), np.sin(direction)], dtype=np.float32)
-    hyps = SCALES[:, None] * unit[None]
-    score = _gather(coarse, pts[::3], hyps).sum(axis=1)
-    j = int(np.argmax(score))
-    lo = max(float(SCALES[j]) - 0.15, 0.0)
-    fine_s = np.arange(lo, float(SCALES[j]) + 0.151, 0.025, dtype=np.float32)
-    vals = _gather(fine, pts, fine_s[:, None] * unit[None])
-    k = int(np.argmax(vals.sum(axis=1)))
-    inl = int((vals[k] > 0.0).sum())
-    conflict = int((vals[k] < -0.5).sum())
-    return float(fine_s[k]), inl / len(pts), conflict / max(inl, 1)
+    return slide_outline(view.points, coarse, fine, rotation, direction)
 
 
 AT_VIEW_SIMILARITY = 0.85

@@ -1,0 +1,18 @@
+"""The panorama's geometry: size, vertical focal length and the angle of one column.
+
+Panoramas are (HEIGHT, WIDTH) grey images, 360 degrees wide, column 0 along the heading and
+counter-clockwise, the horizon between rows HEIGHT / 2 - 1 and HEIGHT / 2
+(:func:`core.sim.camera.render_panorama`).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["COLUMN_RAD", "FOCAL_PX", "HEIGHT", "WIDTH"]
+
+WIDTH, HEIGHT = 720, 120
+FOCAL_PX = 0.5 * HEIGHT / np.tan(np.radians(60.0) / 2.0)
+"""Vertical focal length of the panorama (60 degree vertical field of view), pixels."""
+COLUMN_RAD = 2.0 * np.pi / WIDTH
+"""Bearing step of one column, radians."""
