@@ -166,27 +166,27 @@ def test_score_fields_equal_the_whole_grid_reference(world):
     erosion give the same fields as the plain computation over the whole grid."""
     import cv2
 
-    from core.views import outline as pd
+    from core.views import outline as ol
 
     def reference(rho):
-        n = 2 * pd.FIELD_HALF
+        n = 2 * ol.FIELD_HALF
         ok = np.isfinite(rho)
         occ = np.full((n, n), 255, np.uint8)
-        px = np.rint(rho[ok] * pd._COS[ok] / pd.CELL + pd.FIELD_HALF).astype(np.int64)
-        py = np.rint(rho[ok] * pd._SIN[ok] / pd.CELL + pd.FIELD_HALF).astype(np.int64)
+        px = np.rint(rho[ok] * ol._COS[ok] / ol.CELL + ol.FIELD_HALF).astype(np.int64)
+        py = np.rint(rho[ok] * ol._SIN[ok] / ol.CELL + ol.FIELD_HALF).astype(np.int64)
         inside = (px >= 0) & (px < n) & (py >= 0) & (py < n)
         occ[py[inside], px[inside]] = 0
-        dist = cv2.distanceTransform(occ, cv2.DIST_L2, 3) * pd.CELL
+        dist = cv2.distanceTransform(occ, cv2.DIST_L2, 3) * ol.CELL
         r_free = np.where(ok, rho, 0.0)
         poly = np.column_stack(
-            [r_free * pd._COS / pd.CELL + pd.FIELD_HALF, r_free * pd._SIN / pd.CELL + pd.FIELD_HALF]
+            [r_free * ol._COS / ol.CELL + ol.FIELD_HALF, r_free * ol._SIN / ol.CELL + ol.FIELD_HALF]
         )
         free = np.zeros((n, n), np.uint8)
         cv2.fillPoly(free, [np.rint(poly).astype(np.int32)], 255)
-        depth = cv2.distanceTransform(free, cv2.DIST_L2, 3) * pd.CELL
-        conflict = (depth > pd.FREE_MARGIN).astype(np.float32) * pd.CONFLICT_WEIGHT
-        coarse = np.clip(1.0 - dist / pd.COARSE_TOL, 0.0, None) - conflict
-        fine = np.clip(1.0 - (dist / pd.FINE_TOL) ** 2, 0.0, None) - conflict
+        depth = cv2.distanceTransform(free, cv2.DIST_L2, 3) * ol.CELL
+        conflict = (depth > ol.FREE_MARGIN).astype(np.float32) * ol.CONFLICT_WEIGHT
+        coarse = np.clip(1.0 - dist / ol.COARSE_TOL, 0.0, None) - conflict
+        fine = np.clip(1.0 - (dist / ol.FINE_TOL) ** 2, 0.0, None) - conflict
         return coarse, fine
 
     for f in _rendered_features(world, 6, seed=9):
@@ -194,7 +194,7 @@ def test_score_fields_equal_the_whole_grid_reference(world):
             assert got.dtype == want.dtype == np.float32
             assert np.ascontiguousarray(got).tobytes() == want.tobytes()
         padded = f.padded_fields()[0]
-        assert padded.shape == (2 * pd.FIELD_HALF + 2,) * 2
+        assert padded.shape == (2 * ol.FIELD_HALF + 2,) * 2
         assert not padded[0].any() and not padded[-1].any()
         assert not padded[:, 0].any() and not padded[:, -1].any()
 
