@@ -3,7 +3,9 @@ through viser's GUI, then find the stored row through the API.
 
 Uses Debian's ``/usr/bin/chromium`` through Playwright (never ``playwright install``).
 Skips without it, except on CI (``CI=true``), where a missing browser is a failure.
-Writes ``docs/screenshot.png`` once the scene is drawn.
+Takes a screenshot once the scene is drawn: into ``docs/screenshot.png`` (the README's
+picture) with ``PAVLOV_UPDATE_SCREENSHOT=1``, else into pytest's temporary directory, so a
+test run leaves the checkout unchanged.
 """
 
 from __future__ import annotations
@@ -32,7 +34,7 @@ CHROMIUM_ARGS = [
     "--disable-sync",
     "--enable-unsafe-swiftshader",
 ]
-SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshot.png"
+DOCS_SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshot.png"
 SCENE_TIMEOUT_MS = 90_000  # SwiftShader draws about one frame a second here
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
@@ -158,8 +160,10 @@ def test_label_the_live_grid_in_the_browser(app_url: str, tmp_path: Path) -> Non
         )
         _dismiss_software_rendering_notice(scene)
         _wait_for_scene(viser_frame, SCENE_TIMEOUT_MS)
-        SCREENSHOT.parent.mkdir(parents=True, exist_ok=True)
-        page.screenshot(path=str(SCREENSHOT))
+        update = os.environ.get("PAVLOV_UPDATE_SCREENSHOT") == "1"
+        shot = DOCS_SCREENSHOT if update else tmp_path / "screenshot.png"
+        page.screenshot(path=str(shot))
+        assert shot.stat().st_size > 10_000  # a drawn page, not an empty one
 
     page_of_grids = httpx.get(f"{app_url}/api/grids", params={"labelled": True}).json()
     assert page_of_grids["total"] == 1
