@@ -303,7 +303,23 @@ def _experiment(args: argparse.Namespace) -> int:
         raise CliError(f"unknown experiment {name!r}{_known_experiments()}") from error
     if not callable(getattr(module, "main", None)):
         raise CliError(f"unknown experiment {name!r}: {module_name} has no main(argv)")
+    if name == "teach":  # its pose-difference cache may live in the database (--db)
+        return int(module.main(list(args.args), pose_cache=_pose_cache) or 0)
     return int(module.main(list(args.args)) or 0)
+
+
+def _pose_cache(url: str, world: World, key: str) -> Any:
+    """The teaching experiment's estimates in the database at ``url`` (migrated first)."""
+    from storage.migrate import upgrade
+    from storage.pose_cache import DatabasePoseDiffCache
+
+    engine = _checked_engine(url)
+    upgrade(engine)
+    sessions = session_factory(engine)
+    with transaction(sessions) as session:
+        map_id = get_or_create_map(session=session, name=world.name,
+                                   map_json=world.source_json).id  # fmt: skip
+    return DatabasePoseDiffCache(sessions, map_id, key)
 
 
 def _known_experiments() -> str:

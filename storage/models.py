@@ -15,6 +15,7 @@ from typing import Any
 import numpy as np
 import numpy.typing as npt
 from sqlalchemy import (
+    Boolean,
     CheckConstraint,
     DateTime,
     Dialect,
@@ -480,3 +481,39 @@ class TeacherEvent(Base):
 
     def __repr__(self) -> str:
         return f"TeacherEvent(id={self.id!r}, task_id={self.task_id!r}, kind={self.kind!r})"
+
+
+class PoseEstimate(Base):
+    """One cached pose-difference estimate between a capture pose and a stored view.
+
+    An experiment captures panoramas on a grid and estimates the pose difference of every
+    capture against every stored view once; ``cache_key`` names that capture set, its
+    stored views and the estimator (a new key for anything that changes the estimates).
+    ``capture_index`` and ``view_index`` are the places in that set. The fields are those
+    of :class:`core.views.posediff.PoseDiff`; a NULL ``direction`` or ``distance`` is NaN,
+    a NULL ``parallax`` infinity.
+    """
+
+    __tablename__ = "pose_estimates"
+    __table_args__ = (
+        UniqueConstraint(
+            "map_id", "cache_key", "capture_index", "view_index",
+            name="uq_pose_estimates_map_id_cache_key_capture_index_view_index",
+        ),
+    )  # fmt: skip
+
+    id: Mapped[int] = mapped_column(Integer, primary_key=True)
+    map_id: Mapped[int] = mapped_column(ForeignKey("maps.id"), index=True)
+    cache_key: Mapped[str] = mapped_column(String(200))
+    capture_index: Mapped[int] = mapped_column(Integer)
+    view_index: Mapped[int] = mapped_column(Integer)
+    rotation: Mapped[float] = mapped_column(Float)
+    direction: Mapped[float | None] = mapped_column(Float)
+    matches: Mapped[int] = mapped_column(Integer)
+    inliers: Mapped[int] = mapped_column(Integer)
+    fraction: Mapped[float] = mapped_column(Float)
+    parallax: Mapped[float | None] = mapped_column(Float)
+    at_view: Mapped[bool] = mapped_column(Boolean)
+    feasible: Mapped[bool] = mapped_column(Boolean)
+    distance: Mapped[float | None] = mapped_column(Float)
+    geometry: Mapped[float] = mapped_column(Float)

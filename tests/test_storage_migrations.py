@@ -21,6 +21,7 @@ TABLES = {
     "stored_views",
     "view_values",
     "teacher_events",
+    "pose_estimates",
 }
 
 
@@ -60,4 +61,4 @@ def test_downgrade_to_base_drops_every_table(engine: Engine) -> None:
 
 
 def test_head_revision_is_the_latest_migration() -> None:
-    assert head_revision() == "0003"
+    assert head_revision() == "0004"

@@ -2,32 +2,37 @@
 
 Pipeline: panoramas on the capture grid (:mod:`core.views.capture`), 43 stored views, the
 pose difference between every capture pose and every stored view computed once and cached
-(``DIR/posediff_cache.npz``, reused by later runs with the same map and seed), then each task
-learned independently with epsilon-rejection and epsilon-greedy over ``--seeds`` learning
-seeds. Writes ``DIR/results.json``, ``DIR/report.md`` and the figures ``values_map.png``
-(paper's Fig. 4), ``values_3d.png`` (Fig. 5), ``goal_views.png`` (Fig. 6) and
-``success.png``. Progress goes to stderr.
+(``DIR/posediff_cache.npz``, or the database with ``--db``; reused by later runs with the
+same captures, views and estimator), then each task learned independently with
+epsilon-rejection and epsilon-greedy over ``--seeds`` learning seeds. Writes
+``DIR/results.json``, ``DIR/report.md`` and the figures ``values_map.png`` (paper's Fig. 4),
+``values_3d.png`` (Fig. 5), ``goal_views.png`` (Fig. 6) and ``success.png``. Progress goes
+to stderr.
 """
 
 from __future__ import annotations
 
 import argparse
+import hashlib
 import json
 import sys
 import time
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
 
-from core.views.cache import MemoryPoseDiffCache, fill_cache
+from core.views.cache import MemoryPoseDiffCache, PoseDiffCache, fill_cache
 from core.views.capture import capture_grid, choose_stored_views, doorway_poses
-from core.views.posediff import extract_features, pose_difference
+from core.views.posediff import ESTIMATOR_VERSION, extract_features, pose_difference
 from core.views.td import TDParams
 from core.views.teacher import EmulatedTeacher
 from core.views.training import build_view_world, destination_mask, train_task
 from core.world import load_world
 
 TASKS: tuple[str, ...] = ("A", "B", "Lab")
+PoseCacheFactory = Callable[[str, object, str], PoseDiffCache]
+"""``(database URL, world, cache key)`` -> a pose-difference cache with ``flush()``."""
 N_VIEWS = 43
 
 
@@ -158,8 +163,29 @@ def _plots(out: Path, world, capture, views, values: dict[str, np.ndarray], curv
     plt.close(fig)
 
 
-def main(argv: list[str] | None = None) -> int:
-    """Run the teaching experiment; returns the process exit code."""
+def cache_key(seed: int, n_capture: int, views: np.ndarray) -> str:
+    """The name of a capture set's estimates: the seed, the capture count, the stored views
+    (a digest of their capture indices) and the estimator's version."""
+    digest = hashlib.sha1(np.asarray(views, dtype=np.int64).tobytes()).hexdigest()[:16]
+    return f"teach seed={seed} captures={n_capture} views={digest} estimator={ESTIMATOR_VERSION}"
+
+
+def _npz_cache(out: Path, key: str) -> MemoryPoseDiffCache:
+    """``DIR/posediff_cache.npz`` when it was written for ``key``, else an empty cache."""
+    path, key_path = out / "posediff_cache.npz", out / "posediff_cache.key"
+    if path.exists() and key_path.exists() and key_path.read_text() == key:
+        return MemoryPoseDiffCache.load(path)
+    return MemoryPoseDiffCache()  # none yet, or built for other views or another estimator
+
+
+def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = None) -> int:
+    """Run the teaching experiment; returns the process exit code.
+
+    Args:
+        argv: the command line (see ``--help``).
+        pose_cache: ``pose_cache(db_url, world, key)`` -> a cache with ``flush()``, for
+            ``--db`` (the ``pavlov`` command passes the database's; ``core`` knows none).
+    """
     ap = argparse.ArgumentParser(prog="pavlov experiment teach", description=__doc__)
     ap.add_argument("--map", default=None, help="world JSON (default: the built-in office)")
     ap.add_argument("--seed", type=int, default=0, help="capture headings and stored views")
@@ -187,6 +213,13 @@ def main(argv: list[str] | None = None) -> int:
         default=True,
         help="store a view in every open doorway (the rest by farthest-point sampling)",
     )
+    ap.add_argument(
+        "--db",
+        metavar="URL",
+        default=None,
+        help="keep the pose-difference estimates in this database (table pose_estimates) "
+        "instead of DIR/posediff_cache.npz",
+    )
     ap.add_argument("--out", required=True)
     ap.add_argument("--quick", action="store_true", help="10 epochs, 2 seeds")
     args = ap.parse_args(argv)
@@ -205,8 +238,13 @@ def main(argv: list[str] | None = None) -> int:
         f"{len(capture)} capture poses, {len(views)} stored views "
         f"({time.perf_counter() - t0:.1f} s)"
     )
-    cache_path = out / "posediff_cache.npz"
-    cache = MemoryPoseDiffCache.load(cache_path) if cache_path.exists() else MemoryPoseDiffCache()
+    key = cache_key(args.seed, len(capture), views)
+    if args.db is not None:
+        if pose_cache is None:
+            raise SystemExit("--db needs the pavlov command: pavlov experiment teach --db URL")
+        cache = pose_cache(args.db, world, key)
+    else:
+        cache = _npz_cache(out, key)
     feats: dict[int, object] = {}
 
     def feat(i: int):
@@ -214,12 +252,6 @@ def main(argv: list[str] | None = None) -> int:
             feats[i] = extract_features(capture.panoramas[i])
         return feats[i]
 
-    cache_key = np.array([args.seed, len(capture), *views.tolist()], dtype=np.int64)
-    key_path = out / "posediff_cache.key.npy"
-    if cache_path.exists() and (
-        not key_path.exists() or not np.array_equal(np.load(key_path), cache_key)
-    ):
-        cache = MemoryPoseDiffCache()  # built for other views: start afresh
     pairs = [(s, v) for s in range(len(capture)) for v in range(len(views))]
     done = fill_cache(
         cache,
@@ -228,8 +260,11 @@ def main(argv: list[str] | None = None) -> int:
         progress=lambda k: _log(f"pose differences: {k}/{len(pairs)}"),
     )
     if done:
-        cache.save(cache_path)
-        np.save(key_path, cache_key)
+        if isinstance(cache, MemoryPoseDiffCache):
+            cache.save(out / "posediff_cache.npz")
+            (out / "posediff_cache.key").write_text(key)
+        else:
+            cache.flush()
     _log(f"pose differences ready ({done} computed, {time.perf_counter() - t0:.1f} s)")
     quality = posediff_quality(capture, views, cache)
     estimate = cache.get

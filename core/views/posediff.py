@@ -69,6 +69,7 @@ from core.views.outline import column_ranges, outline_points, score_fields, slid
 from core.views.panorama import COLUMN_RAD, HEIGHT, WIDTH
 
 __all__ = [
+    "ESTIMATOR_VERSION",
     "INLIER_DEG",
     "MIN_INLIERS",
     "MIN_INLIER_FRACTION",
@@ -114,6 +115,9 @@ distance is estimated but the feature test alone decides."""
 COLUMN_CHECK = True
 """Whether a pair the features reject may still be made feasible by the column-profile
 check (:mod:`core.views.columns`)."""
+ESTIMATOR_VERSION = "3"
+"""Names what :func:`pose_difference` computes, for caches of its estimates: change it
+with anything that changes an estimate (3: features, floor outline and column check)."""
 AT_VIEW_DISTANCE = 0.5
 """Estimated distance (camera heights) below which the robot is at the view."""
 

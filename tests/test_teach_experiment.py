@@ -1,0 +1,43 @@
+"""``pavlov experiment teach --db URL``: the estimates are computed once and then read back."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import pytest
+from sqlalchemy import func, select
+
+from server.cli import main
+from storage.db import make_engine, session_factory, transaction
+from storage.models import PoseEstimate
+
+pytestmark = pytest.mark.slow
+
+
+def test_second_run_reads_every_estimate_from_the_database(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    url = f"sqlite:///{tmp_path / 'teach.sqlite'}"
+    argv = ["experiment", "teach", "--db", url, "--quick", "--policy", "rejection"]
+    assert main([*argv, "--out", str(tmp_path / "one")]) == 0
+    first = capsys.readouterr().err
+    assert "(14104 computed" in first  # 328 capture poses x 43 stored views
+    engine = make_engine(url)
+    with transaction(session_factory(engine)) as session:
+        assert session.scalar(select(func.count()).select_from(PoseEstimate)) == 14104
+    assert main([*argv, "--out", str(tmp_path / "two")]) == 0
+    assert "(0 computed" in capsys.readouterr().err
+    one = json.loads((tmp_path / "one" / "results.json").read_text())
+    two = json.loads((tmp_path / "two" / "results.json").read_text())
+    assert one["posediff"] == two["posediff"]  # the same estimates, read back
+    assert one["tasks"]["A"]["policies"] == two["tasks"]["A"]["policies"]
+    assert not (tmp_path / "one" / "posediff_cache.npz").exists()
+    engine.dispose()
+
+
+def test_db_without_the_pavlov_command_is_refused(tmp_path: Path) -> None:
+    from core.experiments import teach
+
+    with pytest.raises(SystemExit, match="pavlov experiment teach --db"):
+        teach.main(["--db", "sqlite://", "--quick", "--out", str(tmp_path)])
