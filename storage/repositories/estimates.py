@@ -2,7 +2,8 @@
 
 Like every repository, these functions take ``*, session``, add and flush, and never
 commit. :class:`storage.pose_cache.DatabasePoseDiffCache` builds the experiment's cache on
-them.
+them. Not re-exported by :mod:`storage.repositories`: this module imports
+:mod:`core.views.posediff` (and with it OpenCV), which the other users of storage do not need.
 """
 
 from __future__ import annotations
