@@ -1,9 +1,9 @@
 """A cache of pose-difference estimates between capture poses and stored views.
 
 Image matching is done once per (capture index, view index) pair; an experiment of 15,000
-steps then only looks estimates up. :class:`PoseDiffCache` is the interface (the server may
-keep the cache in its database); :class:`MemoryPoseDiffCache` is a dict that saves to and
-loads from an ``.npz`` file.
+steps then only looks estimates up. :class:`PoseDiffCache` is the interface;
+:class:`MemoryPoseDiffCache` is a dict that saves to and loads from an ``.npz`` file, and
+``storage.pose_cache.DatabasePoseDiffCache`` keeps the estimates in the database.
 """
 
 from __future__ import annotations
