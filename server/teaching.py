@@ -101,7 +101,7 @@ class TeachConfig:
     epsilon: float = 0.99  # rejection probability when teaching starts
     decay: float = 0.95  # epsilon is multiplied by this every `epoch_decisions` decisions
     epoch_decisions: int = 100
-    top_k: int = 16  # stored views verified per scan: 0.62 of the feasible ones, ~40 ms
+    top_k: int = 16  # stored views verified per scan: 0.62 of the feasible ones, ~66 ms
     step_m: float = 0.5  # the fixed step towards the target, metres of odometry
     max_decision_steps: int = 40  # simulator steps before deciding again anyway
     rescan_steps: int = 5  # steps between scans while nothing is feasible (wandering)
