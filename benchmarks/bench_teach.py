@@ -53,25 +53,23 @@ def run(repeats: int) -> dict[str, float | int]:
         start = time.perf_counter()
         views = teaching.views()
         build_s = time.perf_counter() - start
-        scene = SceneAdapter(live, port=0, teaching=teaching)
-        scene.start()
         try:
-            panel = scene.teach
-            assert panel is not None
-            panel.new_task.value = "Room A"
-            panel.create.value = True
-            pose = views.poses[0].copy()
-            live.call(lambda s: setattr(s.sim, "true_pose", pose))
-            teaching.start("Room A").result(5.0)
-            live.step_once()  # one decision: the active fields of a real scan
-            times = []
-            for _ in range(repeats):
-                panel.reward.value = True
-                assert panel.last_reward_to_scene_ms is not None
-                times.append(panel.last_reward_to_scene_ms)
-            active = len(teaching.active_fields()[0])
+            with SceneAdapter(live, port=0, teaching=teaching) as scene:
+                panel = scene.teach
+                assert panel is not None
+                panel.new_task.value = "Room A"
+                panel.create.value = True
+                pose = views.poses[0].copy()
+                live.call(lambda s: setattr(s.sim, "true_pose", pose))
+                teaching.start("Room A").result(5.0)
+                live.step_once()  # one decision: the active fields of a real scan
+                times = []
+                for _ in range(repeats):
+                    panel.reward.value = True
+                    assert panel.last_reward_to_scene_ms is not None
+                    times.append(panel.last_reward_to_scene_ms)
+                active = len(teaching.active_fields()[0])
         finally:
-            scene.stop()
             engine.dispose()
     return {
         "reward_to_scene_ms": float(np.median(times)),

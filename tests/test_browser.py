@@ -125,18 +125,30 @@ def chromium_page(tmp_path: Path) -> Iterator[Any]:
             context.close()
 
 
+def open_scene(page: Any, url: str, button: str) -> tuple[Any, Any]:
+    """Open the app's page at ``url`` and wait until the scene shows ``button`` and is drawn.
+
+    Returns:
+        (the viser iframe's frame locator, its frame).
+    """
+    from playwright.sync_api import expect
+
+    page.goto(f"{url}/")
+    scene = page.frame_locator("#viser")
+    expect(scene.get_by_role("button", name=button)).to_be_visible(timeout=SCENE_TIMEOUT_MS)
+    viser_frame = page.frame(url=lambda u: "/viser/" in u)
+    assert viser_frame is not None, "the viser iframe did not load"
+    _wait_for_scene(viser_frame, SCENE_TIMEOUT_MS)
+    return scene, viser_frame
+
+
 def test_label_the_live_grid_in_the_browser(app_url: str, tmp_path: Path) -> None:
     from playwright.sync_api import expect
 
     chosen = {"front": "door", "left": "wall", "back": "opening", "right": "undefined"}
     with chromium_page(tmp_path) as page:
-        page.goto(f"{app_url}/")
-        scene = page.frame_locator("#viser")
+        scene, viser_frame = open_scene(page, app_url, "Capture")
         capture = scene.get_by_role("button", name="Capture")
-        expect(capture).to_be_visible(timeout=SCENE_TIMEOUT_MS)
-        viser_frame = page.frame(url=lambda url: "/viser/" in url)
-        assert viser_frame is not None, "the viser iframe did not load"
-        _wait_for_scene(viser_frame, SCENE_TIMEOUT_MS)
         expect(page.locator("#health")).to_have_text("live", timeout=10_000)
         expect(page.locator("#f-front")).not_to_have_text("–", timeout=10_000)
 

@@ -16,11 +16,10 @@ import httpx
 import pytest
 
 from tests.test_browser import (
-    SCENE_TIMEOUT_MS,
     _free_port,
     _require_chromium,
-    _wait_for_scene,
     chromium_page,
+    open_scene,
     serve_in_thread,
 )
 
@@ -53,13 +52,8 @@ def test_reward_in_the_browser_changes_the_value(running_app, tmp_path: Path) ->
     app.state.live.call(lambda s: setattr(s.sim, "true_pose", pose))
 
     with chromium_page(tmp_path) as page:
-        page.goto(f"{url}/")
-        scene = page.frame_locator("#viser")
+        scene, _ = open_scene(page, url, "Create")
         create = scene.get_by_role("button", name="Create")
-        expect(create).to_be_visible(timeout=SCENE_TIMEOUT_MS)
-        viser_frame = page.frame(url=lambda u: "/viser/" in u)
-        assert viser_frame is not None, "the viser iframe did not load"
-        _wait_for_scene(viser_frame, SCENE_TIMEOUT_MS)
 
         # viser's text label points at another id than its input: find it by its row.
         label = scene.locator("label", has_text=re.compile(r"^New task$"))

@@ -243,12 +243,8 @@ def test_stop_ends_the_worker_and_keeps_the_belief(live: LiveSession, world) -> 
 
 @pytest.fixture
 def scene(live: LiveSession) -> Iterator[SceneAdapter]:
-    adapter = SceneAdapter(live, port=0)
-    adapter.start()
-    try:
+    with SceneAdapter(live, port=0) as adapter:
         yield adapter
-    finally:
-        adapter.stop()
 
 
 def test_the_belief_bars_follow_the_belief(scene: SceneAdapter, live: LiveSession, world) -> None:

@@ -27,6 +27,7 @@ from server.scene.frames import yaw_wxyz
 from server.scene.gui import DRIVE_SPEED, TURN_RATE
 from server.scene.proxy import SUBPROTOCOL
 from server.scene.robot import occupancy_points, sonar_fans
+from tests.scene_tools import press
 
 
 class GridStore:
@@ -57,17 +58,8 @@ def live(world) -> LiveSession:
 
 @pytest.fixture
 def scene(live: LiveSession, store: GridStore) -> Iterator[SceneAdapter]:
-    adapter = SceneAdapter(live, port=0, save_grid=store.save_grid)
-    adapter.start()
-    try:
+    with SceneAdapter(live, port=0, save_grid=store.save_grid) as adapter:
         yield adapter
-    finally:
-        adapter.stop()
-
-
-def press(handle) -> None:
-    """Click a button: assigning True runs its callbacks now (on this thread)."""
-    handle.value = True
 
 
 def _gui_uuid(handle) -> str:
@@ -174,27 +166,20 @@ def test_capture_and_save_stores_the_dropdown_labels(
 def test_counts_come_from_get_counts_when_given(live: LiveSession, store: GridStore) -> None:
     counts = {d: dict.fromkeys(FEATURES, 0) for d in DIRECTIONS}
     counts["left"]["opening"] = 41
-    adapter = SceneAdapter(live, port=0, save_grid=store.save_grid, get_counts=lambda: counts)
-    adapter.start()
-    try:
+    scene = SceneAdapter(live, port=0, save_grid=store.save_grid, get_counts=lambda: counts)
+    with scene as adapter:
         assert "| opening | 0 | 41 | 0 | 0 |" in adapter.gui.counts.content
-    finally:
-        adapter.stop()
 
 
 def test_a_failing_save_keeps_the_capture(live: LiveSession) -> None:
     def broken_save(state, labels, labeller):
         raise RuntimeError("database is down")
 
-    adapter = SceneAdapter(live, port=0, save_grid=broken_save)
-    adapter.start()
-    try:
+    with SceneAdapter(live, port=0, save_grid=broken_save) as adapter:
         press(adapter.gui.capture)
         press(adapter.gui.save)
         assert "database is down" in adapter.gui.saved.content
         assert not adapter.gui.save.disabled  # the teacher can try again
-    finally:
-        adapter.stop()
 
 
 # ---------------------------------------------------------------- scene nodes

@@ -23,6 +23,7 @@ from core.world import load_world
 from server.live import LiveSession
 from server.scene import SceneAdapter
 from server.scene.robot import DISAGREE_MARK
+from tests.scene_tools import press
 
 
 class Collaborators:
@@ -81,7 +82,7 @@ def app() -> Collaborators:
 
 @pytest.fixture
 def scene(live: LiveSession, app: Collaborators) -> Iterator[SceneAdapter]:
-    adapter = SceneAdapter(
+    with SceneAdapter(
         live,
         port=0,
         get_detector=app.get_detector,
@@ -89,17 +90,8 @@ def scene(live: LiveSession, app: Collaborators) -> Iterator[SceneAdapter]:
         start_job=app.start_job,
         job_status=app.job_status,
         promote=app.promote,
-    )
-    adapter.start()
-    try:
+    ) as adapter:
         yield adapter
-    finally:
-        adapter.stop()
-
-
-def press(handle) -> None:
-    """Click a button: assigning True runs its callbacks now (on this thread)."""
-    handle.value = True
 
 
 def _wait_until(predicate, timeout: float = 5.0) -> None:
@@ -184,14 +176,10 @@ def test_no_detector_no_prediction(scene: SceneAdapter, live: LiveSession, app) 
 
 
 def test_a_plain_adapter_has_no_training_folder(live: LiveSession) -> None:
-    adapter = SceneAdapter(live, port=0)
-    adapter.start()
-    try:
+    with SceneAdapter(live, port=0) as adapter:
         assert adapter.training is None
         assert not adapter.update_prediction(force=True)
         assert "net" not in adapter.robot.direction_labels["front"].text
-    finally:
-        adapter.stop()
 
 
 # ---------------------------------------------------------------- labelling

@@ -22,6 +22,7 @@ from server.teaching import EXTRAS_KEY, MODE, TeachingService
 from storage.db import make_engine, session_factory, transaction
 from storage.migrate import upgrade
 from storage.repositories import get_or_create_map
+from tests.scene_tools import press
 
 
 class StubFields:
@@ -52,16 +53,8 @@ def scene(world, engine: Engine) -> Iterator[SceneAdapter]:
         map_id = get_or_create_map(session=session, name=world.name, map_json=world.source_json).id
     live = LiveSession(world, seed=0)
     teaching = TeachingService(sessions, map_id, world, live)
-    adapter = SceneAdapter(live, port=0, teaching=teaching)
-    adapter.start()
-    try:
+    with SceneAdapter(live, port=0, teaching=teaching) as adapter:
         yield adapter
-    finally:
-        adapter.stop()
-
-
-def press(handle) -> None:
-    handle.value = True
 
 
 def test_value_colours_are_grey_at_zero_and_green_or_red_at_the_extremes() -> None:

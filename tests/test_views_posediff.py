@@ -167,20 +167,20 @@ def test_score_fields_equal_the_whole_grid_reference(world):
     import cv2
 
     from core.views import outline as ol
+    from core.views import panorama as pn
 
     def reference(rho):
         n = 2 * ol.FIELD_HALF
         ok = np.isfinite(rho)
         occ = np.full((n, n), 255, np.uint8)
-        px = np.rint(rho[ok] * ol._COS[ok] / ol.CELL + ol.FIELD_HALF).astype(np.int64)
-        py = np.rint(rho[ok] * ol._SIN[ok] / ol.CELL + ol.FIELD_HALF).astype(np.int64)
+        px = np.rint(rho[ok] * pn.COLUMN_COS[ok] / ol.CELL + ol.FIELD_HALF).astype(np.int64)
+        py = np.rint(rho[ok] * pn.COLUMN_SIN[ok] / ol.CELL + ol.FIELD_HALF).astype(np.int64)
         inside = (px >= 0) & (px < n) & (py >= 0) & (py < n)
         occ[py[inside], px[inside]] = 0
         dist = cv2.distanceTransform(occ, cv2.DIST_L2, 3) * ol.CELL
         r_free = np.where(ok, rho, 0.0)
-        poly = np.column_stack(
-            [r_free * ol._COS / ol.CELL + ol.FIELD_HALF, r_free * ol._SIN / ol.CELL + ol.FIELD_HALF]
-        )
+        poly = np.column_stack([r_free * pn.COLUMN_COS, r_free * pn.COLUMN_SIN]) / ol.CELL
+        poly += ol.FIELD_HALF
         free = np.zeros((n, n), np.uint8)
         cv2.fillPoly(free, [np.rint(poly).astype(np.int32)], 255)
         depth = cv2.distanceTransform(free, cv2.DIST_L2, 3) * ol.CELL

@@ -38,7 +38,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from core.views.panorama import COLUMN_RAD, FOCAL_PX, HEIGHT, WIDTH
+from core.views.panorama import COLUMN_COS, COLUMN_RAD, COLUMN_SIN, FOCAL_PX, HEIGHT, WIDTH
 
 __all__ = [
     "ColumnEstimate",
@@ -66,8 +66,6 @@ N_ROT, CELL, HALF = 120, 0.4, 32
 _NB = 2 * HALF + 1
 _TH = np.arange(N_ROT) * (2.0 * np.pi / N_ROT)
 _CT, _ST = np.cos(_TH)[:, None], np.sin(_TH)[:, None]
-_COS = np.cos(np.arange(WIDTH) * COLUMN_RAD)
-_SIN = np.sin(np.arange(WIDTH) * COLUMN_RAD)
 
 
 @dataclass(frozen=True)
@@ -108,7 +106,8 @@ def column_features(panorama: np.ndarray, rho: np.ndarray) -> ColumnFeatures:
     prof[~known] = 0.0
     rms = np.sqrt((prof**2).mean(axis=1))
     chosen = np.flatnonzero(known & (rms > MIN_STRUCTURE))
-    xy = np.column_stack([np.where(known, rho, 0.0) * _COS, np.where(known, rho, 0.0) * _SIN])
+    r = np.where(known, rho, 0.0)
+    xy = np.column_stack([r * COLUMN_COS, r * COLUMN_SIN])
     return ColumnFeatures(
         rho, known, prof.astype(np.float32), xy, known & (rms > MIN_STRUCTURE_VERIFY),
         chosen[chosen % 2 == 0],

@@ -13,7 +13,7 @@ import threading
 
 import numpy as np
 
-__all__ = ["MAX_HAMMING", "ROW_CODE", "hamming_right", "mutual_nearest", "scratch"]
+__all__ = ["MAX_HAMMING", "ROW_CODE", "hamming_left", "hamming_right", "mutual_nearest", "scratch"]
 
 MAX_HAMMING = 64
 """Matches with more differing descriptor bits than this (of 256) are dropped."""
@@ -35,11 +35,28 @@ def scratch(rows: int, cols: int) -> np.ndarray:
     return buf[: rows * cols].reshape(rows, cols)
 
 
+def hamming_left(bits: np.ndarray, popcount: np.ndarray) -> np.ndarray:
+    """(F, 259) float32 ``C [-2 bits, 1, popcount, row / C]`` (C = :data:`ROW_CODE`) of
+    (F, 256) descriptor bits and their (F,) popcounts: ``hamming_left(a) @ hamming_right(b)``
+    is ``C`` times the Hamming distance of ``a``'s feature ``i`` and ``b``'s ``j``, plus
+    ``i``."""
+    n = len(bits)
+    if n > ROW_CODE:
+        raise ValueError(f"at most {ROW_CODE} features can be matched, got {n}")
+    left = np.empty((n, bits.shape[1] + 3), np.float32)
+    left[:, :-3] = bits
+    left[:, :-3] *= -2.0 * ROW_CODE
+    left[:, -3] = ROW_CODE
+    left[:, -2] = popcount * ROW_CODE
+    left[:, -1] = np.arange(n)
+    return left
+
+
 def hamming_right(bits: np.ndarray) -> np.ndarray:
     """(259, F) float32: ``[bits, popcount, 1, 1]`` of (F, 256) descriptor bits (0 or 1),
     transposed (a contiguous right operand multiplies a little faster).
 
-    With ``left = C [-2 x, 1, |x|, i / C]`` (``PanoramaFeatures.hamming_left``),
+    With ``left = C [-2 x, 1, |x|, i / C]`` (:func:`hamming_left`),
     ``left . right = C (|x| + |y| - 2 x.y) + i``: the Hamming distance times C plus the
     left feature's index, small integers, exact in float32.
     """

@@ -15,7 +15,7 @@ from __future__ import annotations
 import cv2
 import numpy as np
 
-from core.views.panorama import COLUMN_RAD, FOCAL_PX, HEIGHT, WIDTH
+from core.views.panorama import COLUMN_COS, COLUMN_SIN, FOCAL_PX, HEIGHT
 
 __all__ = [
     "CELL",
@@ -68,15 +68,13 @@ def column_ranges(panorama: np.ndarray, tol: int = FLOOR_TOL) -> np.ndarray:
     return rho.astype(np.float32)
 
 
-_COS = np.cos(np.arange(WIDTH) * COLUMN_RAD)
-_SIN = np.sin(np.arange(WIDTH) * COLUMN_RAD)
 
 
 def outline_points(rho: np.ndarray) -> np.ndarray:
     """(M, 2) float32 the floor outline in the robot frame, camera heights: the columns of
     (W,) ranges ``rho`` whose range is known."""
     ok = np.isfinite(rho)
-    return np.column_stack([rho[ok] * _COS[ok], rho[ok] * _SIN[ok]]).astype(np.float32)
+    return np.column_stack([rho[ok] * COLUMN_COS[ok], rho[ok] * COLUMN_SIN[ok]]).astype(np.float32)
 
 
 def score_fields(rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
@@ -98,8 +96,8 @@ def score_fields(rho: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
     inner_coarse, inner_fine = coarse[1:-1, 1:-1], fine[1:-1, 1:-1]
     np.subtract(0.0, conflict, out=inner_coarse)  # closeness 0 out of the outline's reach
     np.subtract(0.0, conflict, out=inner_fine)
-    px = np.rint(rho[ok] * _COS[ok] / CELL + FIELD_HALF).astype(np.int64)
-    py = np.rint(rho[ok] * _SIN[ok] / CELL + FIELD_HALF).astype(np.int64)
+    px = np.rint(rho[ok] * COLUMN_COS[ok] / CELL + FIELD_HALF).astype(np.int64)
+    py = np.rint(rho[ok] * COLUMN_SIN[ok] / CELL + FIELD_HALF).astype(np.int64)
     inside = (px >= 0) & (px < n) & (py >= 0) & (py < n)
     px, py = px[inside], py[inside]
     if len(px) == 0:
@@ -136,7 +134,7 @@ def _free_floor_conflict(rho: np.ndarray, ok: np.ndarray) -> np.ndarray:
     """
     n = 2 * FIELD_HALF
     r_free = np.where(ok, rho, 0.0)
-    poly = np.column_stack([r_free * _COS / CELL + FIELD_HALF, r_free * _SIN / CELL + FIELD_HALF])
+    poly = np.column_stack([r_free * COLUMN_COS, r_free * COLUMN_SIN]) / CELL + FIELD_HALF
     free = np.zeros((n, n), np.uint8)
     cv2.fillPoly(free, [np.rint(poly).astype(np.int32)], 255)
     deep = cv2.erode(free, _MARGIN_KERNEL)  # the border counts as floor, as in the transform

@@ -9,10 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["COLUMN_RAD", "FOCAL_PX", "HEIGHT", "WIDTH"]
+__all__ = ["COLUMN_COS", "COLUMN_RAD", "COLUMN_SIN", "FOCAL_PX", "HEIGHT", "WIDTH"]
 
 WIDTH, HEIGHT = 720, 120
 FOCAL_PX = 0.5 * HEIGHT / np.tan(np.radians(60.0) / 2.0)
 """Vertical focal length of the panorama (60 degree vertical field of view), pixels."""
 COLUMN_RAD = 2.0 * np.pi / WIDTH
 """Bearing step of one column, radians."""
+COLUMN_COS = np.cos(np.arange(WIDTH) * COLUMN_RAD)
+COLUMN_SIN = np.sin(np.arange(WIDTH) * COLUMN_RAD)
+"""(W,) the cosine and sine of each column's bearing in the robot frame."""

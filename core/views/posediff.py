@@ -64,7 +64,7 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 
 from core.views.columns import ColumnFeatures, column_features, column_pose_difference
-from core.views.hamming import ROW_CODE, hamming_right, mutual_nearest, scratch
+from core.views.hamming import hamming_left, hamming_right, mutual_nearest, scratch
 from core.views.outline import column_ranges, outline_points, score_fields, slide_outline
 from core.views.panorama import COLUMN_RAD, HEIGHT, WIDTH
 
@@ -188,20 +188,10 @@ class PanoramaFeatures:
         return self._fields["f"]
 
     def hamming_left(self) -> np.ndarray:
-        """(F, 259) float32 ``C [-2 bits, 1, popcount, row / C]`` (C = :data:`ROW_CODE`),
-        built once: ``(a.hamming_left() @ b.hamming_right())[i, j]`` is ``C`` times the
-        Hamming distance of ``a``'s feature ``i`` and ``b``'s ``j``, plus ``i``."""
+        """(F, 259) float32 :func:`core.views.hamming.hamming_left` of the features, built
+        once."""
         if "l" not in self._fields:
-            n = len(self.bits)
-            if n > ROW_CODE:
-                raise ValueError(f"at most {ROW_CODE} features can be matched, got {n}")
-            left = np.empty((n, self.bits.shape[1] + 3), np.float32)
-            left[:, :-3] = self.bits
-            left[:, :-3] *= -2.0 * ROW_CODE
-            left[:, -3] = ROW_CODE
-            left[:, -2] = self.popcount * ROW_CODE
-            left[:, -1] = np.arange(n)
-            self._fields["l"] = left
+            self._fields["l"] = hamming_left(self.bits, self.popcount)
         return self._fields["l"]
 
     def hamming_right(self) -> np.ndarray:

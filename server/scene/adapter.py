@@ -193,6 +193,14 @@ class SceneAdapter:
             self.live.add_listener(self._on_state)
             self._listening = True
 
+    def __enter__(self) -> SceneAdapter:
+        """``with SceneAdapter(...) as scene:`` starts it and stops it on the way out."""
+        self.start()
+        return self
+
+    def __exit__(self, *exc_info: object) -> None:
+        self.stop()
+
     def stop(self) -> None:
         """Stop the updater and viser (within a second or two)."""
         self._stopping.set()
