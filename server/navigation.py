@@ -481,12 +481,21 @@ class RecycleController:
 # ---------------------------------------------------------------- commands (sim thread)
 
 
-def stop(session: LiveSession) -> None:
-    """End a navigation or hunt this module started; the robot stops (manual)."""
+def stop(session: LiveSession) -> bool:
+    """End a navigation or hunt this module started, or a built-in mode (wander); the robot
+    stops (manual). Another module's controller (teaching) is left driving: its own Stop
+    ends it.
+
+    Returns:
+        Whether anything was stopped.
+    """
     controller = session.controller
     if isinstance(controller, NavigateController | RecycleController):
         controller.close(session)
+    elif controller is not None:
+        return False
     session.set_mode("manual")
+    return True
 
 
 def current_belief(session: LiveSession, model: TopologicalModel) -> np.ndarray | None:

@@ -268,6 +268,20 @@ def test_the_controller_steps_and_publishes_feasible_views(task_client: TestClie
     assert EXTRAS_KEY not in live.snapshot().extras
 
 
+def test_navigation_stop_leaves_teaching_running(task_client: TestClient) -> None:
+    """Stop on the Navigate panel (or its API) ends navigation, not the teacher's run."""
+    live = task_client.app.state.live
+    assert task_client.post(f"/api/teach/{URL_TASK}/start").status_code == 200
+    live.step_once()
+    response = task_client.post("/api/navigate", json={"action": "stop"})
+    assert response.status_code == 409
+    assert "'teach'" in response.json()["detail"] and "/api/teach/" in response.json()["detail"]
+    state = live.step_once()
+    assert state.mode == MODE and EXTRAS_KEY in state.extras  # still teaching
+    assert task_client.post(f"/api/teach/{URL_TASK}/stop").json()["mode"] == "manual"
+    assert task_client.post("/api/navigate", json={"action": "stop"}).json()["status"] == "stopped"
+
+
 def test_the_controller_sees_the_view_it_stands_on(task_client: TestClient) -> None:
     """Standing on a stored view, the robot finds it feasible: an active field of its state."""
     teaching = teaching_of(task_client)

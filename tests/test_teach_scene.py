@@ -17,6 +17,7 @@ from sqlalchemy import Engine
 from core.world import load_world
 from server.live import LiveSession
 from server.scene import SceneAdapter
+from server.scene.navigate import NOT_OURS
 from server.scene.teach import GREY, NO_TASK, value_colors
 from server.teaching import EXTRAS_KEY, MODE, TeachingService
 from storage.db import make_engine, session_factory, transaction
@@ -110,6 +111,18 @@ def test_start_and_stop_drive_the_live_robot(scene: SceneAdapter) -> None:
     scene.live.step_once()
     press(panel.stop)
     assert scene.live.mode == "manual" and EXTRAS_KEY not in scene.live.extras
+
+
+def test_navigate_stop_says_teaching_drives_and_leaves_it_running(scene: SceneAdapter) -> None:
+    panel = scene.teach
+    panel.new_task.value = "Room B"
+    press(panel.create)
+    press(panel.start)
+    press(scene.navigation.navigate.stop)
+    assert scene.live.mode == MODE  # still teaching
+    assert scene.navigation.navigate.status.content == NOT_OURS
+    press(panel.stop)
+    assert scene.live.mode == "manual"
 
 
 def test_feasible_views_and_the_target_are_highlighted(scene: SceneAdapter) -> None:

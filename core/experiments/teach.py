@@ -27,7 +27,15 @@ from core.views.capture import capture_grid, choose_stored_views, doorway_poses
 from core.views.posediff import ESTIMATOR_VERSION, extract_features, pose_difference
 from core.views.td import TDParams
 from core.views.teacher import EmulatedTeacher
-from core.views.training import build_view_world, destination_mask, train_task
+from core.views.training import (
+    build_view_world,
+    destination_mask,
+    greedy_success,
+    planner_values,
+    reachable,
+    train_task,
+)
+from core.views.values import init_values
 from core.world import load_world
 
 TASKS: tuple[str, ...] = ("A", "B", "Lab")
@@ -320,11 +328,11 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
             if pol == policies[0]:
                 final_values[task] = runs[0].values.copy()
             _log(f"{task} {pol}: success {succ[:, -1].mean():.3f}, epochs_to_90 {e90}")
-        from core.views.training import greedy_success
-        from core.views.values import init_values
-
         untrained = init_values(1, len(views), np.random.default_rng([args.seed, 9]))[0]
-        entry["untrained_success"] = greedy_success(vw, untrained, destination_mask(vw, teacher))
+        dest = destination_mask(vw, teacher)
+        entry["untrained_success"] = greedy_success(vw, untrained, dest)
+        entry["reachable"] = float(reachable(vw, dest).mean())
+        entry["planner_success"] = greedy_success(vw, planner_values(vw, dest), dest)
         entry["success_rate"] = entry["policies"][policies[0]]["success_rate"]
         entry["epochs_to_90"] = {
             p: entry["policies"][p]["epochs_to_90_mean_curve"] for p in policies
@@ -354,6 +362,15 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
                 f"{r['epochs_to_90_mean_curve']} | {r['teacher_signals']} |"
             )
         lines.append(f"| {task} | untrained | {entry['untrained_success']:.3f} | - | - |")
+        lines.append(f"| {task} | planner's values | {entry['planner_success']:.3f} | - | - |")
+        lines.append(f"| {task} | bound (reachable) | {entry['reachable']:.3f} | - | - |")
+    lines += [
+        "",
+        "*planner's values*: the greedy policy with each view valued by minus its path length to",
+        "the destination (read from the hidden poses); *bound*: the fraction of poses from which",
+        "some sequence of feasible targets reaches the destination -- no values and no teacher",
+        "can do better with these areas.",
+    ]
     (out / "report.md").write_text("\n".join(lines) + "\n")
     _log(f"done in {time.perf_counter() - t0:.1f} s -> {out}")
     return 0

@@ -32,6 +32,8 @@ __all__ = [
     "destination_mask",
     "decision_due",
     "greedy_success",
+    "planner_values",
+    "reachable",
     "target_candidates",
     "train_task",
 ]
@@ -221,6 +223,51 @@ def greedy_success(
         pose = np.where(moving, world.move[pose, np.maximum(target, 0)], pose)
         reached |= dest[pose]
     return float(reached.mean())
+
+
+def reachable(world: ViewWorld, dest: np.ndarray) -> np.ndarray:
+    """(N,) bool: the capture poses from which *some* sequence of targets reaches ``dest``.
+
+    A robot at pose ``s`` may move one step towards any of its :func:`target_candidates`
+    (choosing afresh at every step, which the border rule of :func:`decision_due` only
+    restricts), so this bounds the success of every policy and every set of values: a pose
+    outside it cannot be taught to reach the destination, whatever the teacher does. It is
+    the fixed point of ``R <- R | any_v(candidate(s, v) & R[move(s, v)])`` from ``R = dest``.
+
+    Args:
+        dest: (N,) bool, poses inside the destination.
+    """
+    cand = target_candidates(world, np.arange(len(dest)))
+    reach = np.asarray(dest, dtype=bool).copy()
+    while True:
+        grown = reach | np.any(cand & reach[world.move], axis=1)
+        if np.array_equal(grown, reach):
+            return reach
+        reach = grown
+
+
+def planner_values(world: ViewWorld, dest: np.ndarray) -> np.ndarray:
+    """(V,) values a planner with the map would give: minus each stored view's shortest
+    path (metres, over the grid's neighbour links) to the destination.
+
+    For diagnosis only: it reads the hidden poses. :func:`greedy_success` with these values
+    separates what the areas allow from what the learning found.
+
+    Args:
+        dest: (N,) bool, poses inside the destination.
+    """
+    xy = world.capture.poses[:, :2]
+    nb = world.capture.neighbors
+    dist = np.where(dest, 0.0, np.inf)
+    while True:  # Bellman-Ford over the lattice: at most N rounds, a few dozen in practice
+        valid = nb >= 0
+        step = np.linalg.norm(xy[np.maximum(nb, 0)] - xy[:, None], axis=2)
+        via = np.where(valid, dist[np.maximum(nb, 0)] + step, np.inf).min(axis=1)
+        better = np.minimum(dist, via)
+        if np.array_equal(better, dist):
+            break
+        dist = better
+    return -dist[world.views]
 
 
 def train_task(

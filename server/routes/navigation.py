@@ -35,7 +35,13 @@ def get_belief(live: LiveDep) -> dict[str, Any]:
 def post_navigate(body: NavigateRequest, live: LiveDep, request: Request) -> dict[str, Any]:
     """Go to a node, room or landmark; or stop; or kidnap the robot."""
     if body.action == "stop":
-        _call(live, navigation.stop)
+        if not _call(live, navigation.stop):
+            mode = live.snapshot().mode
+            raise HTTPException(
+                status_code=409,
+                detail=f"nothing to stop here: the robot is driven by {mode!r}, which has "
+                "its own stop (teaching: POST /api/teach/{task}/stop)",
+            )
         return {"status": "stopped"}
     if body.action == "kidnap":
         return _call(live, navigation.kidnap)

@@ -16,6 +16,7 @@ Every callback only queues a command (:meth:`LiveSession.submit`) that calls
 from __future__ import annotations
 
 from collections.abc import Callable
+from concurrent.futures import Future
 from typing import Any
 
 import numpy as np
@@ -31,6 +32,8 @@ from server.scene.world import node_name
 GetDetector = Callable[[], "nn.Module | None"]
 CLICK_MAX_M = 0.75
 """A click farther than this from every node is ignored."""
+NOT_OURS = "Teaching drives the robot: **Stop** it in the Teach folder."
+"""What the Navigate folder says when its Stop finds another module's controller driving."""
 
 
 def floor_point(
@@ -77,7 +80,7 @@ class NavigatePanel:
             )
             self.status = gui.add_markdown(_navigation_text({}))
         self.go.on_click(lambda _: self.go_to(self.goals[self.goal.value]))
-        self.stop.on_click(lambda _: self._live.submit(navigation.stop))
+        self.stop.on_click(lambda _: self.stop_run())
         self.kidnap.on_click(lambda _: self._live.submit(navigation.kidnap))
         server.scene.on_click()(self._on_scene_click)
         self._text = ""
@@ -87,6 +90,16 @@ class NavigatePanel:
         # The adapter hands in its own guarded reader, which logs and returns None on error.
         detector = self._get_detector() if self._get_detector is not None else None
         self._live.submit(lambda s: navigation.start_navigation(s, node, detector=detector))
+
+    def stop_run(self) -> None:
+        """Queue a stop; if another controller (teaching) drives, say where its Stop is."""
+
+        def done(future: Future) -> None:
+            if future.exception() is None and future.result() is False:
+                self.status.content = NOT_OURS
+                self._text = NOT_OURS
+
+        self._live.submit(navigation.stop).add_done_callback(done)
 
     def click(
         self, origin: tuple[float, float, float], direction: tuple[float, float, float]
