@@ -31,12 +31,8 @@ import numpy as np  # noqa: E402
 
 from core.sim.camera import render_panorama  # noqa: E402
 from core.sim.lighting import Lighting  # noqa: E402
-from core.views.posediff import (  # noqa: E402
-    StoredViewIndex,
-    extract_features,
-    pose_difference,
-    scan,
-)
+from core.views.posediff import extract_features, pose_difference  # noqa: E402
+from core.views.scan import StoredViewIndex, scan  # noqa: E402
 from core.views.td import epsilon_rejection, td_update  # noqa: E402
 from core.world import load_world  # noqa: E402
 

@@ -3,7 +3,7 @@
 The robot keeps a database of panoramic views of the live map, taken at poses it does not
 know (:class:`ViewDatabase`, built once and stored, so that a restarted server reuses it).
 A :class:`TeachController` drives the live robot: at every decision it takes the live
-panorama, finds the feasible stored views (:func:`core.views.posediff.scan`: the *active
+panorama, finds the feasible stored views (:func:`core.views.scan.scan`: the *active
 fields* of the state), chooses a target among them by epsilon-rejection with the task's
 values, turns towards the target's estimated direction and moves a fixed step (by
 odometry). As in the paper (and the emulation in :mod:`core.views.training`), a new target
@@ -47,7 +47,8 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from core.views.capture import capture_grid, choose_stored_views, doorway_poses
-from core.views.posediff import PoseDiff, StoredViewIndex, extract_features, scan
+from core.views.posediff import PoseDiff, extract_features
+from core.views.scan import StoredViewIndex, scan
 from core.views.td import epsilon_rejection, td_update
 from core.views.values import init_values
 from core.world.model import World

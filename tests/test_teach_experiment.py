@@ -33,10 +33,13 @@ def test_second_run_reads_every_estimate_from_the_database(
     assert one["posediff"] == two["posediff"]  # the same estimates, read back
     assert one["tasks"]["A"]["policies"] == two["tasks"]["A"]["policies"]
     assert not (tmp_path / "one" / "posediff_cache.npz").exists()
-    for task in one["tasks"].values():  # no policy and no planner beats the bound
+    allow = one["what_the_areas_allow"]
+    for name, task in one["tasks"].items():  # no policy and no planner beats the bound
         assert task["policies"]["rejection"]["success_rate"] <= task["reachable"]
         assert task["planner_success"] <= task["reachable"]
         assert task["untrained_success"] <= task["reachable"]
+        assert allow["images"]["tasks"][name]["bound"] == task["reachable"]
+        assert allow["ideal"]["tasks"][name]["bound"] == 1.0
     engine.dispose()
 
 

@@ -10,13 +10,8 @@ import pytest
 from core.sim.camera import render_panorama
 from core.sim.lighting import Lighting
 from core.views.cache import MemoryPoseDiffCache
-from core.views.posediff import (
-    StoredViewIndex,
-    estimate_rotation,
-    extract_features,
-    pose_difference,
-    scan,
-)
+from core.views.posediff import estimate_rotation, extract_features, pose_difference
+from core.views.scan import StoredViewIndex, scan
 from core.world import load_world
 
 

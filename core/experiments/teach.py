@@ -22,6 +22,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.experiments.teach_areas import area_report, area_variants
 from core.views.cache import MemoryPoseDiffCache, PoseDiffCache, fill_cache
 from core.views.capture import capture_grid, choose_stored_views, doorway_poses
 from core.views.posediff import ESTIMATOR_VERSION, extract_features, pose_difference
@@ -214,7 +215,12 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         "hidden poses decide (line of sight within --oracle-radius), an upper bound on what "
         "the learning can do with ideal perception",
     )
-    ap.add_argument("--oracle-radius", type=float, default=8.0, help="metres, with --areas oracle")
+    ap.add_argument(
+        "--oracle-radius",
+        type=float,
+        default=8.0,
+        help="metres: the ideal areas (--areas oracle; the report's table of what areas allow)",
+    )
     ap.add_argument(
         "--doorway-views",
         action=argparse.BooleanOptionalAction,
@@ -275,10 +281,16 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
             cache.flush()
     _log(f"pose differences ready ({done} computed, {time.perf_counter() - t0:.1f} s)")
     quality = posediff_quality(capture, views, cache)
-    estimate = cache.get
-    if args.areas == "oracle":
-        estimate = oracle_estimates(world, capture, views, args.oracle_radius)
-    vw = build_view_world(capture, views, estimate, move=args.move)
+    image_world = build_view_world(capture, views, cache.get, move=args.move)
+    ideal_world = build_view_world(
+        capture, views, oracle_estimates(world, capture, views, args.oracle_radius), move=args.move
+    )
+    vw = ideal_world if args.areas == "oracle" else image_world
+    sight = build_view_world(capture, views, oracle_estimates(world, capture, views, np.inf))
+    areas = area_report(
+        area_variants(image_world, ideal_world, sight.feasible_mask),
+        {t: destination_mask(vw, EmulatedTeacher(world, t)) for t in TASKS},
+    )
     params = TDParams(epochs=10) if args.quick else TDParams()
     seeds = 2 if args.quick else args.seeds
     policies = ("rejection", "greedy") if args.policy == "both" else (args.policy,)
@@ -296,6 +308,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         "feasible_per_pose_mean": float(vw.feasible_mask.sum(axis=1).mean()),
         "poses_without_feasible_view": int((vw.feasible_mask.sum(axis=1) == 0).sum()),
         "posediff": quality,
+        "what_the_areas_allow": areas,
         "tasks": {},
     }
     final_values: dict[str, np.ndarray] = {}
@@ -364,6 +377,22 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         lines.append(f"| {task} | untrained | {entry['untrained_success']:.3f} | - | - |")
         lines.append(f"| {task} | planner's values | {entry['planner_success']:.3f} | - | - |")
         lines.append(f"| {task} | bound (reachable) | {entry['reachable']:.3f} | - | - |")
+    lines += [
+        "",
+        f"What the areas allow (ideal: line of sight within {args.oracle_radius:g} m; "
+        "`core/experiments/teach_areas.py`):",
+        "",
+        "| areas | views per pose | "
+        + " | ".join(f"{t} bound | {t} planner" for t in TASKS)
+        + " |",
+        "| --- | --- | " + " | ".join("--- | ---" for _ in TASKS) + " |",
+    ]
+    for name, row in areas.items():
+        cells = " | ".join(
+            f"{row['tasks'][t]['bound']:.3f} | {row['tasks'][t]['planner_success']:.3f}"
+            for t in TASKS
+        )
+        lines.append(f"| {name} | {row['feasible_per_pose']:.2f} | {cells} |")
     lines += [
         "",
         "*planner's values*: the greedy policy with each view valued by minus its path length to",

@@ -42,7 +42,7 @@ only calibration used):
 Hamming distances come from one matrix product (:mod:`core.views.hamming`). A cheap
 rotation-invariant signature (the magnitudes of the first :data:`SIGNATURE_HARMONICS`
 Fourier coefficients of the column profiles) ranks the stored views for a scan; only the
-best few are verified with features (:func:`scan`).
+best few are verified with features (:func:`core.views.scan.scan`).
 
 Frames: ``direction`` is the bearing of the stored view's position seen from the current
 pose, in the current robot frame (radians, CCW from the heading); ``rotation`` is the stored
@@ -79,13 +79,12 @@ __all__ = [
     "AT_VIEW_SIMILARITY",
     "column_ranges",
     "distance_along",
-    "StoredViewIndex",
     "extract_features",
     "match_features",
     "estimate_rotation",
     "view_similarity",
     "pose_difference",
-    "scan",
+    "pose_from_matches",
 ]
 
 SIGNATURE_HARMONICS = 24
@@ -536,19 +535,20 @@ def pose_difference(
         qi = ti = np.zeros(0, np.int64)
     else:
         qi, ti = match_features(current, view)
-    return _pose_from_matches(view, current, qi, ti, min_inliers, min_fraction)
+    return pose_from_matches(view, current, qi, ti, min_inliers, min_fraction)
 
 
-def _pose_from_matches(
+def pose_from_matches(
     view: PanoramaFeatures,
     current: PanoramaFeatures,
     qi: np.ndarray,
     ti: np.ndarray,
-    min_inliers: int,
-    min_fraction: float,
+    min_inliers: int = MIN_INLIERS,
+    min_fraction: float = MIN_INLIER_FRACTION,
 ) -> PoseDiff:
     """:func:`pose_difference` given the matches ``(qi, ti)`` of :func:`match_features`
-    (indices into ``current`` and ``view``; empty when either has fewer than 2 features)."""
+    (indices into ``current`` and ``view``; empty when either has fewer than 2 features,
+    or to skip the features: then only the column check can make the pair feasible)."""
     corr = _profile_correlation(view, current)
     rotation, _peak = _rotation_from_correlation(corr / view.profile.shape[0])
     nothing = PoseDiff(rotation, float("nan"), 0, 0, 0.0, float("inf"), False, False)
@@ -631,65 +631,3 @@ def _with_geometry(view: PanoramaFeatures, current: PanoramaFeatures, est: PoseD
         at_view=at,
         direction=float("nan") if at else est.direction,
     )
-
-
-@dataclass(frozen=True)
-class StoredViewIndex:
-    """The stored views' features, with their signatures stacked for a fast filter.
-
-    Attributes:
-        features: one :class:`PanoramaFeatures` per stored view.
-        signatures: (V, S) float32 unit signatures.
-    """
-
-    features: tuple[PanoramaFeatures, ...]
-    signatures: np.ndarray
-
-    @classmethod
-    def build(
-        cls, features: list[PanoramaFeatures] | tuple[PanoramaFeatures, ...]
-    ) -> StoredViewIndex:
-        """Stack the signatures of ``features``."""
-        feats = tuple(features)
-        sig = np.stack([f.signature for f in feats]) if feats else np.zeros((0, 1), np.float32)
-        return cls(feats, np.ascontiguousarray(sig, dtype=np.float32))
-
-    def __len__(self) -> int:
-        return len(self.features)
-
-
-def scan(
-    current: PanoramaFeatures, index: StoredViewIndex, *, top_k: int = 8
-) -> dict[int, PoseDiff]:
-    """The feasible stored views for the current panorama (paper's equation (2)).
-
-    The views are ranked by signature distance (one (V, S) matrix-vector product) and only
-    the ``top_k`` nearest are verified with :func:`pose_difference`; a candidate with fewer
-    feature matches than :data:`MIN_INLIERS` is dropped right after matching (it cannot be
-    feasible), which gives the same views and estimates.
-
-    Returns:
-        view index -> estimate, for the feasible views only.
-    """
-    n = len(index)
-    if n == 0:
-        return {}
-    score = index.signatures @ current.signature
-    k = min(top_k, n)
-    cand = np.argpartition(-score, k - 1)[:k] if k < n else np.arange(n)
-    out: dict[int, PoseDiff] = {}
-    if len(current.descriptors) < 2:
-        return out
-    for i in cand:
-        view = index.features[int(i)]
-        if len(view.descriptors) < 2:
-            continue
-        qi, ti = match_features(current, view)
-        if len(qi) < MIN_INLIERS:  # the features cannot make it feasible; the columns may
-            none = PoseDiff(0.0, float("nan"), len(qi), 0, 0.0, float("inf"), False, False)
-            d = _with_columns(view, current, none)
-        else:
-            d = _pose_from_matches(view, current, qi, ti, MIN_INLIERS, MIN_INLIER_FRACTION)
-        if d.feasible:
-            out[int(i)] = d
-    return out

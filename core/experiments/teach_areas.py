@@ -1,0 +1,98 @@
+"""What the areas X_i allow, whatever the teacher does.
+
+For the teaching experiment's stored views this compares the image areas with ideal ones
+(line of sight within a radius, from the hidden poses) and with ideal areas that lose or gain
+a part the images differ in. For each it gives, per task, the *bound* (the fraction of capture
+poses from which some sequence of feasible targets reaches the destination:
+:func:`core.views.training.reachable`) and the *planner's success* (the greedy policy with
+each view valued by minus its path length to the destination:
+:func:`core.views.training.planner_values`). A variant whose bound is low cannot be taught,
+so this separates what perception must supply from what the learning must find.
+
+Variants (all over the same stored views and the same motion):
+
+- ``images``: the pose difference's feasibility;
+- ``ideal``: line of sight within the radius;
+- ``ideal_without_door_links``: ideal, less the pairs more than :data:`DOOR_LINK_M` apart
+  whose poses lie in different rooms (the links the images mostly miss);
+- ``ideal_where_images_agree``: the pairs both call feasible (the images' recall, none of
+  their false areas);
+- ``ideal_plus_images_false``: ideal, plus the image-feasible pairs without line of sight.
+"""
+
+from __future__ import annotations
+
+from dataclasses import replace
+
+import numpy as np
+
+from core.views.training import ViewWorld, greedy_success, planner_values, reachable
+
+__all__ = ["DOOR_LINK_M", "area_report", "area_variants"]
+
+DOOR_LINK_M = 1.5
+"""Pairs in different rooms at most this far apart stay in ``ideal_without_door_links``
+(the grid neighbours on either side of a doorway)."""
+
+
+def _with_mask(world: ViewWorld, mask: np.ndarray, at_view: np.ndarray) -> ViewWorld:
+    mask = np.asarray(mask, dtype=bool)
+    return replace(
+        world,
+        feasible=tuple(np.flatnonzero(row) for row in mask),
+        feasible_mask=mask,
+        at_view=np.asarray(at_view, dtype=bool) & mask,
+    )
+
+
+def area_variants(
+    images: ViewWorld, ideal: ViewWorld, line_of_sight: np.ndarray
+) -> dict[str, ViewWorld]:
+    """The variants of the module docstring.
+
+    Args:
+        images: the view world with the image areas.
+        ideal: the same views and motion with the ideal areas.
+        line_of_sight: (N, V) bool, a clear line from each capture pose to each view.
+    """
+    capture, views = images.capture, images.views
+    xy = capture.poses[:, :2]
+    rooms = np.asarray(capture.rooms, dtype=object)
+    far = np.linalg.norm(xy[:, None] - xy[views][None], axis=2) > DOOR_LINK_M
+    door_link = far & (rooms[:, None] != rooms[views][None, :])
+    img, ok = images.feasible_mask, ideal.feasible_mask
+    return {
+        "images": images,
+        "ideal": ideal,
+        "ideal_without_door_links": _with_mask(ideal, ok & ~door_link, ideal.at_view),
+        "ideal_where_images_agree": _with_mask(ideal, ok & img, ideal.at_view),
+        "ideal_plus_images_false": _with_mask(
+            ideal, ok | (img & ~line_of_sight), ideal.at_view | (images.at_view & ~ok)
+        ),
+    }
+
+
+def area_report(
+    variants: dict[str, ViewWorld], destinations: dict[str, np.ndarray]
+) -> dict[str, dict[str, object]]:
+    """Per variant: feasible views per pose and, per task, the bound and the planner's
+    success.
+
+    Args:
+        variants: from :func:`area_variants`.
+        destinations: task -> (N,) bool poses inside its destination.
+    """
+    out: dict[str, dict[str, object]] = {}
+    for name, world in variants.items():
+        tasks = {
+            task: {
+                "bound": float(reachable(world, dest).mean()),
+                "planner_success": greedy_success(world, planner_values(world, dest), dest),
+            }
+            for task, dest in destinations.items()
+        }
+        out[name] = {
+            "feasible_per_pose": float(world.feasible_mask.sum(axis=1).mean()),
+            "tasks": tasks,
+        }
+    return out
