@@ -304,22 +304,34 @@ def _experiment(args: argparse.Namespace) -> int:
     if not callable(getattr(module, "main", None)):
         raise CliError(f"unknown experiment {name!r}: {module_name} has no main(argv)")
     if name == "teach":  # its pose-difference cache may live in the database (--db)
-        return int(module.main(list(args.args), pose_cache=_pose_cache) or 0)
+        engines: list[Engine] = []
+        try:
+            return int(module.main(list(args.args), pose_cache=_pose_cache(engines)) or 0)
+        finally:
+            for engine in engines:
+                engine.dispose()
     return int(module.main(list(args.args)) or 0)
 
 
-def _pose_cache(url: str, world: World, key: str) -> Any:
-    """The teaching experiment's estimates in the database at ``url`` (migrated first)."""
-    from storage.migrate import upgrade
-    from storage.pose_cache import DatabasePoseDiffCache
+def _pose_cache(engines: list[Engine]) -> Callable[[str, World, str], Any]:
+    """The teaching experiment's cache factory: its estimates in the database at ``url``
+    (migrated first); each engine it opens is appended to ``engines`` for the caller to
+    dispose of."""
 
-    engine = _checked_engine(url)
-    upgrade(engine)
-    sessions = session_factory(engine)
-    with transaction(sessions) as session:
-        map_id = get_or_create_map(session=session, name=world.name,
-                                   map_json=world.source_json).id  # fmt: skip
-    return DatabasePoseDiffCache(sessions, map_id, key)
+    def open_cache(url: str, world: World, key: str) -> Any:
+        from storage.migrate import upgrade
+        from storage.pose_cache import DatabasePoseDiffCache
+
+        engine = _checked_engine(url)
+        engines.append(engine)
+        upgrade(engine)
+        sessions = session_factory(engine)
+        with transaction(sessions) as session:
+            map_id = get_or_create_map(session=session, name=world.name,
+                                       map_json=world.source_json).id  # fmt: skip
+        return DatabasePoseDiffCache(sessions, map_id, key)
+
+    return open_cache
 
 
 def _known_experiments() -> str:

@@ -86,6 +86,28 @@ def test_column_ranges_match_ray_cast(world):
     assert np.median(rel) < 0.03 and np.percentile(rel, 90) < 0.06
 
 
+def test_column_ranges_rarely_take_a_far_wall_for_floor(world):
+    """Over renders at every 5th topological node, few known ranges are off by more than
+    10% (voting each row's floor grey over all columns put false edges on far walls: 3.5%
+    of the ranges on the capture grid, against 1.75% now)."""
+    from core.geometry import cast_rays
+    from core.views.posediff import COLUMN_RAD, column_ranges
+
+    rng = np.random.default_rng(3)
+    bad, known = 0, 0
+    for xy in np.asarray(world.nodes.xy)[::5]:
+        pose = (xy[0], xy[1], rng.uniform(-np.pi, np.pi))
+        rho = column_ranges(render_panorama(world, pose, Lighting.neutral()))
+        ang = pose[2] + np.arange(720) * COLUMN_RAD
+        dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        truth = cast_rays(np.array(pose[:2]), dirs, world.segments.a, world.segments.b, 60.0)
+        ok = np.isfinite(rho)
+        bad += int((np.abs(np.log(rho[ok] / truth.distance[ok])) > 0.1).sum())
+        known += int(ok.sum())
+    assert known > 400 * len(np.asarray(world.nodes.xy)[::5])
+    assert bad / known < 0.025
+
+
 def test_distance_estimate_nearby(world):
     rng = np.random.default_rng(11)
     errs = []

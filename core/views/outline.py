@@ -32,6 +32,9 @@ FLOOR_TOL = 0
 """Grey levels within which a pixel counts as its row's floor colour. The captures are
 noise-free and the floor has one exact grey per row, while the skirting can come within
 2 levels of it; so exact equality."""
+FLOOR_STEP = 4
+"""Most grey levels the floor's grey changes from one row to the next (it darkens slowly
+with distance; about 2 levels a row near the horizon)."""
 RHO_MAX = 12.0
 """Ranges beyond this (floor edge < ~9 px, +-6% per pixel) are not used."""
 CELL = 0.1
@@ -50,24 +53,37 @@ def column_ranges(panorama: np.ndarray, tol: int = FLOOR_TOL) -> np.ndarray:
     """Range per column from the floor edge, camera heights; NaN where the floor's edge is
     below the image (a near wall) or the range exceeds :data:`RHO_MAX`.
 
+    The rows are read from the image bottom up. A row's floor grey is the most common grey
+    among the columns that still show floor (not among all: near the horizon most columns
+    show walls, and a wall's grey would pass for the floor's); it must stay within
+    :data:`FLOOR_STEP` of the row below, or the floor has ended in every column left.
+
     Args:
         panorama: (120, 720) uint8 grey panorama.
         tol: grey levels within which a pixel matches its row's floor colour.
     """
     half = HEIGHT // 2
-    low = panorama[half:].astype(np.int16)  # (60, W), row offsets 0.5 .. 59.5
-    idx = (np.arange(half, dtype=np.int64)[:, None] * 256 + low).ravel()
-    mode = np.bincount(idx, minlength=half * 256).reshape(half, 256).argmax(axis=1)
-    floor = np.abs(low - mode[:, None].astype(np.int16)) <= tol
-    nonfloor_up = ~floor[::-1]  # row 0 = image bottom
-    run = np.where(nonfloor_up.any(axis=0), np.argmax(nonfloor_up, axis=0), half)
+    up = panorama[half:][::-1].astype(np.int16)  # (60, W), row 0 = image bottom
+    run = np.full(up.shape[1], half, dtype=np.int64)  # floor rows above the bottom
+    cols = np.arange(up.shape[1])
+    grey_below = None
+    for i in range(half):
+        row = up[i, cols]
+        grey = int(np.bincount(row, minlength=256).argmax())
+        if grey_below is not None and abs(grey - grey_below) > FLOOR_STEP:
+            run[cols] = i
+            break
+        ended = np.abs(row - grey) > tol
+        run[cols[ended]] = i
+        cols = cols[~ended]
+        if len(cols) == 0:
+            break
+        grey_below = grey
     v = (half - run).astype(np.float64)  # edge offset below the horizon, pixels
     with np.errstate(divide="ignore"):
         rho = FOCAL_PX / v
     rho[(run == 0) | (v <= 0) | (rho > RHO_MAX)] = np.nan
     return rho.astype(np.float32)
-
-
 
 
 def outline_points(rho: np.ndarray) -> np.ndarray:

@@ -114,9 +114,10 @@ distance is estimated but the feature test alone decides."""
 COLUMN_CHECK = True
 """Whether a pair the features reject may still be made feasible by the column-profile
 check (:mod:`core.views.columns`)."""
-ESTIMATOR_VERSION = "3"
+ESTIMATOR_VERSION = "4"
 """Names what :func:`pose_difference` computes, for caches of its estimates: change it
-with anything that changes an estimate (3: features, floor outline and column check)."""
+with anything that changes an estimate (3: features, floor outline and column check; 4: the
+floor grey of a row voted by the columns still showing floor)."""
 AT_VIEW_DISTANCE = 0.5
 """Estimated distance (camera heights) below which the robot is at the view."""
 
