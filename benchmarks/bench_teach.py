@@ -13,6 +13,10 @@ times. ``reward_to_scene_ms`` is the time from the button's callback to the end 
 ``server.atomic()`` block that assigns the new square colours (the TD step, the one
 transaction that writes values and event, and the recolouring); the median and the 90th
 percentile are printed. ``view_database_build_s`` is the first start's capture and storing.
+
+``teach_step_ms_*``: the simulation step's duration while the controller teaches, stepped at
+the session's rate (10 Hz) for ``paced_steps`` steps, with the scans beside the simulation
+(the default) and, for ``teach_step_ms_max_inline``, inside the step (``scan_lag_steps=0``).
 """
 
 from __future__ import annotations
@@ -23,6 +27,7 @@ import json
 import sys
 import tempfile
 import time
+from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
@@ -38,7 +43,21 @@ from storage.migrate import upgrade  # noqa: E402
 from storage.repositories import get_or_create_map  # noqa: E402
 
 
-def run(repeats: int) -> dict[str, float | int]:
+def _paced_steps(live: LiveSession, teaching: TeachingService, steps: int) -> list[float]:
+    """Teach "Room A" for ``steps`` steps paced at the session's rate, as the simulation
+    thread does; each step's duration (ms)."""
+    teaching.start("Room A").result(5.0)
+    period = 1.0 / live.rate_hz
+    durations = []
+    for _ in range(steps):
+        start = time.perf_counter()
+        live.step_once()
+        durations.append(1000.0 * (time.perf_counter() - start))
+        time.sleep(max(0.0, period - (time.perf_counter() - start)))
+    return durations
+
+
+def run(repeats: int, steps: int = 100) -> dict[str, float | int]:
     """All figures, as a dict."""
     world = load_world()
     with tempfile.TemporaryDirectory() as tmp:
@@ -62,16 +81,24 @@ def run(repeats: int) -> dict[str, float | int]:
                 pose = views.poses[0].copy()
                 live.call(lambda s: setattr(s.sim, "true_pose", pose))
                 teaching.start("Room A").result(5.0)
-                live.step_once()  # one decision: the active fields of a real scan
+                for _ in range(teaching.config.scan_lag_steps + 1):
+                    live.step_once()  # one decision: the active fields of a real scan
                 times = []
                 for _ in range(repeats):
                     panel.reward.value = True
                     assert panel.last_reward_to_scene_ms is not None
                     times.append(panel.last_reward_to_scene_ms)
                 active = len(teaching.active_fields()[0])
+                background = _paced_steps(live, teaching, steps)
+                teaching.config = replace(teaching.config, scan_lag_steps=0)
+                inline = _paced_steps(live, teaching, steps)
         finally:
             engine.dispose()
     return {
+        "teach_step_ms_p50": float(np.median(background)),
+        "teach_step_ms_max": float(np.max(background)),
+        "teach_step_ms_max_inline": float(np.max(inline)),
+        "paced_steps": steps,
         "reward_to_scene_ms": float(np.median(times)),
         "reward_to_scene_ms_p90": float(np.percentile(times, 90)),
         "active_views": active,

@@ -2,14 +2,10 @@
 
 The robot keeps a database of panoramic views of the live map, taken at poses it does not
 know (:class:`ViewDatabase`, built once and stored, so that a restarted server reuses it).
-A :class:`TeachController` drives the live robot: at every decision it takes the live
-panorama, finds the feasible stored views (:func:`core.views.scan.scan`: the *active
-fields* of the state), chooses a target among them by epsilon-rejection with the task's
-values, turns towards the target's estimated direction and moves a fixed step (by
-odometry). As in the paper (and the emulation in :mod:`core.views.training`), a new target
-is chosen only at the border of an area: while the feasible set stays the same and the
-target is still ahead, the robot keeps homing on it with a fresh direction estimate.
-While nothing is feasible it wanders and looks again every few steps.
+A :class:`~server.teach_controller.TeachController` drives the live robot: at every
+decision it finds the feasible stored views of the live panorama (the *active fields* of the
+state) and chooses a target among them by epsilon-rejection with the task's values
+(:mod:`server.teach_controller`).
 
 The teacher's signals go through :class:`TeachingService`: a reward ``r`` (a punishment is
 ``-r``) is one TD step of equation (5) with coarse coding over the move the teacher
@@ -47,12 +43,13 @@ from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
 from core.views.capture import capture_grid, choose_stored_views, doorway_poses
-from core.views.posediff import PoseDiff, extract_features
-from core.views.scan import StoredViewIndex, scan
-from core.views.td import epsilon_rejection, td_update
+from core.views.posediff import extract_features
+from core.views.scan import StoredViewIndex
+from core.views.td import td_update
 from core.views.values import init_values
 from core.world.model import World
 from server.live import LiveSession
+from server.teach_controller import EXTRAS_KEY, TeachController, feasible_views
 from storage.db import transaction
 from storage.models import TeacherEvent
 from storage.repositories import (
@@ -74,9 +71,6 @@ log = logging.getLogger(__name__)
 
 MODE = "teach"
 """The live session's mode while the teaching controller drives."""
-EXTRAS_KEY = "teach"
-"""``LiveState.extras["teach"]``: ``{"task", "feasible", "target", "decisions", "epsilon"}``
-(stored-view ids; ``target`` None while nothing is feasible)."""
 MAX_SIGNAL = 10.0
 """The largest size of one reward or punishment."""
 
@@ -102,7 +96,8 @@ class TeachConfig:
     epsilon: float = 0.99  # rejection probability when teaching starts
     decay: float = 0.95  # epsilon is multiplied by this every `epoch_decisions` decisions
     epoch_decisions: int = 100
-    top_k: int = 16  # stored views verified per scan: 0.62 of the feasible ones, ~66 ms
+    top_k: int | None = None  # stored views verified per scan (None: all, ~120 ms for 43)
+    scan_lag_steps: int = 2  # a decision applies this many steps after its panorama
     step_m: float = 0.5  # the fixed step towards the target, metres of odometry
     max_decision_steps: int = 40  # simulator steps before deciding again anyway
     rescan_steps: int = 5  # steps between scans while nothing is feasible (wandering)
@@ -394,7 +389,7 @@ class TeachingService:
         if self.live is None:
             return np.empty(0, dtype=np.int64)
         panorama = self.live.call(lambda s: s.sim.render_panorama())
-        found = scan(extract_features(panorama), self.views().index, top_k=self.config.top_k)
+        found = feasible_views(extract_features(panorama), self.views().index, self.config.top_k)
         return np.array(sorted(found), dtype=np.int64)
 
     # ------------------------------------------------------------------ driving
@@ -450,121 +445,3 @@ def _signal_of(row: TeacherEvent, task: str) -> TeacherSignal:
         values_before=row.values_before,
         values_after=row.values_after,
     )
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
-
-
-class TeachController:
-    """Drives the live robot for one task by the epsilon-rejection policy (sim thread only).
-
-    Reads only the live panorama, the odometry, the bumpers and the task's values.
-    """
-
-    def __init__(self, service: TeachingService, task: TaskInfo, rng: np.random.Generator):
-        self.service = service
-        self.task = task
-        self.config = service.config
-        self.views = service.views()
-        self.rng = rng
-        self.decisions = 0
-        self.target: int | None = None  # position of the target view
-        self._lock = threading.Lock()  # fields() is read from signalling threads
-        self._feasible = np.empty(0, dtype=np.int64)  # active fields of the latest scan
-        self._acted_from: np.ndarray | None = None  # ... of the latest decision with a target
-        self._acted_to: np.ndarray | None = None  # ... of the decision after that one
-        self._scans = 0
-        self._bearing_goal = 0.0  # odometric heading of the target, rad
-        self._origin = np.zeros(2)  # odometric position at the decision, m
-        self._steps = 0
-        self._due = True
-
-    @property
-    def epsilon(self) -> float:
-        """The rejection probability now (decays every ``epoch_decisions`` decisions)."""
-        epochs = self.decisions // self.config.epoch_decisions
-        return self.config.epsilon * self.config.decay**epochs
-
-    def fields(self) -> tuple[np.ndarray, np.ndarray, bool] | None:
-        """``(s, s', terminal)`` of the move a signal judges (see the module docstring),
-        or None before the first scan."""
-        with self._lock:
-            if self._scans == 0:
-                return None
-            if self._acted_from is None:
-                return self._feasible.copy(), np.empty(0, dtype=np.int64), True
-            after = self._acted_from if self._acted_to is None else self._acted_to
-            return self._acted_from.copy(), after.copy(), False
-
-    def act(self, session: LiveSession, obs: dict[str, np.ndarray]) -> tuple[float, float]:
-        """One step: decide when due, then turn towards the target and move."""
-        odom = np.asarray(obs["odometry"], dtype=np.float64)
-        bumped = bool(np.any(obs["bumpers"]))
-        self._steps += 1
-        if self._decision_due(odom, bumped):
-            self.decide(session, odom)
-        cfg = self.config
-        if self.target is None:
-            return session.wanderer.act(obs)  # explore until some view is feasible
-        if bumped:
-            self._due = True
-            return (-0.1, 0.0)
-        error = _wrap(self._bearing_goal - float(odom[2]))
-        omega = float(np.clip(cfg.turn_gain * error, -cfg.max_turn, cfg.max_turn))
-        v = cfg.speed if abs(error) < cfg.aligned_rad else 0.0
-        return (v, omega)
-
-    def _decision_due(self, odom: np.ndarray, bumped: bool) -> bool:
-        cfg = self.config
-        if self._due:
-            return True
-        if self.target is None:
-            return self._steps >= cfg.rescan_steps
-        moved = float(np.hypot(*(odom[:2] - self._origin)))
-        return bumped or moved >= cfg.step_m or self._steps >= cfg.max_decision_steps
-
-    def decide(self, session: LiveSession, odom: np.ndarray) -> None:
-        """Scan the live panorama, choose a target, publish ``extras["teach"]``."""
-        found: dict[int, PoseDiff] = scan(
-            extract_features(session.sim.render_panorama()), self.views.index,
-            top_k=self.config.top_k,
-        )  # fmt: skip
-        feasible = np.array(sorted(found), dtype=np.int64)
-        # Views the robot stands at have no direction: they are active, never a target.
-        heading = np.array([k for k in feasible if math.isfinite(found[int(k)].direction)],
-                           dtype=np.int64)  # fmt: skip
-        epsilon = self.epsilon
-        target = None
-        kept = (
-            self.target is not None
-            and self.target in heading.tolist()
-            and np.array_equal(feasible, self._feasible)
-        )
-        if kept:  # no area border crossed: the decision stands (as in the emulation)
-            target = self.target
-        elif len(heading):
-            values = self.service.values_of(self.task.id)
-            target = epsilon_rejection(values, heading, epsilon, self.rng)
-        if target is not None:
-            self._bearing_goal = float(odom[2]) + found[target].direction
-        with self._lock:
-            if self._acted_from is not None and self._acted_to is None:
-                self._acted_to = feasible  # the move towards the last target is over
-            if target is not None:
-                self._acted_from, self._acted_to = feasible, None
-            self._feasible = feasible
-            self._scans += 1
-        self.target = target
-        self._origin = odom[:2].copy()
-        self._steps = 0
-        self._due = False
-        self.decisions += 1
-        ids = self.views.ids
-        session.extras[EXTRAS_KEY] = {
-            "task": self.task.name,
-            "feasible": tuple(int(ids[k]) for k in feasible),
-            "target": None if target is None else int(ids[target]),
-            "decisions": self.decisions,
-            "epsilon": epsilon,
-        }

@@ -272,12 +272,13 @@ def test_navigation_stop_leaves_teaching_running(task_client: TestClient) -> Non
     """Stop on the Navigate panel (or its API) ends navigation, not the teacher's run."""
     live = task_client.app.state.live
     assert task_client.post(f"/api/teach/{URL_TASK}/start").status_code == 200
-    live.step_once()
+    live.step_once()  # the first scan starts
     response = task_client.post("/api/navigate", json={"action": "stop"})
     assert response.status_code == 409
     assert "'teach'" in response.json()["detail"] and "/api/teach/" in response.json()["detail"]
-    state = live.step_once()
-    assert state.mode == MODE and EXTRAS_KEY in state.extras  # still teaching
+    for _ in range(teaching_of(task_client).config.scan_lag_steps):
+        state = live.step_once()
+    assert state.mode == MODE and EXTRAS_KEY in state.extras  # still teaching: it decided
     assert task_client.post(f"/api/teach/{URL_TASK}/stop").json()["mode"] == "manual"
     assert task_client.post("/api/navigate", json={"action": "stop"}).json()["status"] == "stopped"
 
@@ -290,7 +291,11 @@ def test_the_controller_sees_the_view_it_stands_on(task_client: TestClient) -> N
     pose = views.poses[0].copy()
     live.call(lambda s: setattr(s.sim, "true_pose", pose))  # test-only: put the robot there
     task_client.post(f"/api/teach/{URL_TASK}/start")
-    state = live.step_once()
+    state = live.step_once()  # the scan starts from here; the robot stands until it is in
+    assert EXTRAS_KEY not in state.extras
+    for _ in range(teaching.config.scan_lag_steps):
+        assert np.allclose(state.true_pose, pose)  # standing while the first scan runs
+        state = live.step_once()
     shown = state.extras[EXTRAS_KEY]
     assert int(views.ids[0]) in shown["feasible"]
     fields = teaching.controller.fields()

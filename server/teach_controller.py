@@ -1,0 +1,213 @@
+"""The teaching controller: drives the live robot for one task by epsilon-rejection.
+
+At every decision it takes the live panorama, finds the feasible stored views
+(:func:`feasible_views`), chooses a target among them by epsilon-rejection with the task's
+values, turns towards the target's estimated direction and moves a fixed step (by
+odometry). A new target is chosen only at the border of an area, as in the paper and in
+:mod:`core.views.training`: while the feasible set stays the same and the target is still
+ahead, the robot keeps homing on it with a fresh direction. While nothing is feasible it
+wanders and looks again every few steps.
+
+**The scan runs beside the simulation.** Verifying all 43 stored views takes about 120 ms,
+more than one step at 10 Hz, so :meth:`TeachController.act` renders the panorama on the
+simulation thread and hands the scan to one worker thread; the robot keeps its last command
+(or stands, before its first target) and the result is applied exactly ``scan_lag_steps``
+(:class:`server.teaching.TeachConfig`) steps later, waiting for it there if it is late. So
+the simulation does not stall, and a run is the same however fast the machine is.
+:meth:`TeachController.decide` does both at once (tests and the API's scan).
+
+Reads only the live panorama, the odometry, the bumpers and the task's values.
+"""
+
+from __future__ import annotations
+
+import math
+import threading
+from concurrent.futures import Future, ThreadPoolExecutor
+from dataclasses import dataclass
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from core.views.posediff import PanoramaFeatures, PoseDiff, extract_features
+from core.views.scan import StoredViewIndex, scan
+from core.views.td import epsilon_rejection
+from server.live import LiveSession
+
+if TYPE_CHECKING:
+    from server.teaching import TaskInfo, TeachingService
+
+__all__ = ["EXTRAS_KEY", "TeachController", "feasible_views"]
+
+EXTRAS_KEY = "teach"
+"""``LiveState.extras["teach"]``: ``{"task", "feasible", "target", "decisions", "epsilon"}``
+(stored-view ids; ``target`` None while nothing is feasible)."""
+
+_SCANS: ThreadPoolExecutor | None = None
+_SCANS_LOCK = threading.Lock()
+
+
+def _scans() -> ThreadPoolExecutor:
+    """The one worker thread that runs the scans (created on first use)."""
+    global _SCANS  # one worker for the process: scans never run two at a time
+    with _SCANS_LOCK:
+        if _SCANS is None:
+            _SCANS = ThreadPoolExecutor(max_workers=1, thread_name_prefix="pavlov-scan")
+        return _SCANS
+
+
+def feasible_views(
+    features: PanoramaFeatures, index: StoredViewIndex, top_k: int | None
+) -> dict[int, PoseDiff]:
+    """:func:`core.views.scan.scan` verifying the ``top_k`` best-ranked stored views, or all
+    of them when ``top_k`` is None."""
+    return scan(features, index, top_k=len(index) if top_k is None else top_k)
+
+
+def _wrap(angle: float) -> float:
+    return (angle + math.pi) % (2.0 * math.pi) - math.pi
+
+
+@dataclass
+class _PendingScan:
+    """A scan under way: its result, the odometry when the panorama was taken, and the
+    steps since."""
+
+    found: Future
+    odometry: np.ndarray
+    steps: int = 0
+
+
+class TeachController:
+    """Drives the live robot for one task by the epsilon-rejection policy (sim thread only)."""
+
+    def __init__(self, service: TeachingService, task: TaskInfo, rng: np.random.Generator):
+        self.service = service
+        self.task = task
+        self.config = service.config
+        self.views = service.views()
+        self.rng = rng
+        self.decisions = 0
+        self.target: int | None = None  # position of the target view
+        self._lock = threading.Lock()  # fields() is read from signalling threads
+        self._feasible = np.empty(0, dtype=np.int64)  # active fields of the latest scan
+        self._acted_from: np.ndarray | None = None  # ... of the latest decision with a target
+        self._acted_to: np.ndarray | None = None  # ... of the decision after that one
+        self._scans = 0
+        self._bearing_goal = 0.0  # odometric heading of the target, rad
+        self._origin = np.zeros(2)  # odometric position at the decision, m
+        self._steps = 0
+        self._due = True
+        self._pending: _PendingScan | None = None
+
+    @property
+    def epsilon(self) -> float:
+        """The rejection probability now (decays every ``epoch_decisions`` decisions)."""
+        epochs = self.decisions // self.config.epoch_decisions
+        return self.config.epsilon * self.config.decay**epochs
+
+    def fields(self) -> tuple[np.ndarray, np.ndarray, bool] | None:
+        """``(s, s', terminal)`` of the move a signal judges (see :mod:`server.teaching`),
+        or None before the first scan."""
+        with self._lock:
+            if self._scans == 0:
+                return None
+            if self._acted_from is None:
+                return self._feasible.copy(), np.empty(0, dtype=np.int64), True
+            after = self._acted_from if self._acted_to is None else self._acted_to
+            return self._acted_from.copy(), after.copy(), False
+
+    def act(self, session: LiveSession, obs: dict[str, np.ndarray]) -> tuple[float, float]:
+        """One step: start a scan when a decision is due, apply it ``scan_lag_steps`` later,
+        and meanwhile turn towards the target and move."""
+        odom = np.asarray(obs["odometry"], dtype=np.float64)
+        bumped = bool(np.any(obs["bumpers"]))
+        self._steps += 1
+        if self._pending is not None:
+            self._pending.steps += 1
+            if self._pending.steps >= self.config.scan_lag_steps:
+                pending, self._pending = self._pending, None
+                self._apply(session, pending.found.result(), pending.odometry)
+        elif self._decision_due(odom, bumped):
+            self._start_scan(session, odom)
+            if self.config.scan_lag_steps == 0:
+                pending, self._pending = self._pending, None
+                assert pending is not None
+                self._apply(session, pending.found.result(), pending.odometry)
+        cfg = self.config
+        if self.target is None:
+            if self._scans == 0:
+                return (0.0, 0.0)  # the first scan is under way
+            return session.wanderer.act(obs)  # explore until some view is feasible
+        if bumped:
+            self._due = True
+            return (-0.1, 0.0)
+        error = _wrap(self._bearing_goal - float(odom[2]))
+        omega = float(np.clip(cfg.turn_gain * error, -cfg.max_turn, cfg.max_turn))
+        v = cfg.speed if abs(error) < cfg.aligned_rad else 0.0
+        return (v, omega)
+
+    def decide(self, session: LiveSession, odom: np.ndarray) -> None:
+        """Scan the live panorama now, choose a target, publish ``extras["teach"]``."""
+        self._pending = None
+        found = self._scan(extract_features(session.sim.render_panorama()))
+        self._apply(session, found, odom)
+        self._due = False
+
+    def _decision_due(self, odom: np.ndarray, bumped: bool) -> bool:
+        cfg = self.config
+        if self._due:
+            return True
+        if self.target is None:
+            return self._steps >= cfg.rescan_steps
+        moved = float(np.hypot(*(odom[:2] - self._origin)))
+        return bumped or moved >= cfg.step_m or self._steps >= cfg.max_decision_steps
+
+    def _scan(self, features: PanoramaFeatures) -> dict[int, PoseDiff]:
+        return feasible_views(features, self.views.index, self.config.top_k)
+
+    def _start_scan(self, session: LiveSession, odom: np.ndarray) -> None:
+        panorama = session.sim.render_panorama()  # the sim's state: on this thread
+        found = _scans().submit(lambda: self._scan(extract_features(panorama)))
+        self._pending = _PendingScan(found, odom.copy())
+        self._due = False
+
+    def _apply(self, session: LiveSession, found: dict[int, PoseDiff], odom: np.ndarray) -> None:
+        """Choose a target from a scan taken at odometry ``odom``; publish the decision."""
+        feasible = np.array(sorted(found), dtype=np.int64)
+        # Views the robot stands at have no direction: they are active, never a target.
+        heading = np.array([k for k in feasible if math.isfinite(found[int(k)].direction)],
+                           dtype=np.int64)  # fmt: skip
+        epsilon = self.epsilon
+        target = None
+        kept = (
+            self.target is not None
+            and self.target in heading.tolist()
+            and np.array_equal(feasible, self._feasible)
+        )
+        if kept:  # no area border crossed: the decision stands (as in the emulation)
+            target = self.target
+        elif len(heading):
+            values = self.service.values_of(self.task.id)
+            target = epsilon_rejection(values, heading, epsilon, self.rng)
+        if target is not None:
+            self._bearing_goal = float(odom[2]) + found[target].direction
+        with self._lock:
+            if self._acted_from is not None and self._acted_to is None:
+                self._acted_to = feasible  # the move towards the last target is over
+            if target is not None:
+                self._acted_from, self._acted_to = feasible, None
+            self._feasible = feasible
+            self._scans += 1
+        self.target = target
+        self._origin = odom[:2].copy()
+        self._steps = 0
+        self.decisions += 1
+        ids = self.views.ids
+        session.extras[EXTRAS_KEY] = {
+            "task": self.task.name,
+            "feasible": tuple(int(ids[k]) for k in feasible),
+            "target": None if target is None else int(ids[target]),
+            "decisions": self.decisions,
+            "epsilon": epsilon,
+        }
