@@ -20,7 +20,6 @@ from __future__ import annotations
 import argparse
 import json
 import multiprocessing
-import socket
 import statistics
 import sys
 import tempfile
@@ -33,9 +32,9 @@ from pathlib import Path
 
 import httpx
 import numpy as np
-import uvicorn
 
 from server.app import create_app
+from server.inprocess import free_port, serve_in_thread
 from server.settings import Settings
 
 CLIENTS = 20
@@ -46,12 +45,6 @@ MIN_SAMPLE_S = 3.0
 """The sim rate is sampled for at least this long."""
 LABELS = {"front": "wall", "left": "door", "back": "opening", "right": "wall"}
 TARGETS = {"robot_get_p99_ms": 20.0, "sim_loop_hz": 10.0}
-
-
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
 
 
 def _scene_available() -> bool:
@@ -67,24 +60,11 @@ def _scene_available() -> bool:
 def running_server(viser: bool) -> Iterator[str]:
     """The app served on a free loopback port; yields its base URL."""
     with tempfile.TemporaryDirectory() as tmp:
+        port = free_port()
         settings = Settings(db_url=f"sqlite:///{Path(tmp) / 'bench.sqlite'}", viser=viser,
-                            rate_hz=10.0)  # fmt: skip
-        port = _free_port()
-        config = uvicorn.Config(create_app(settings), host="127.0.0.1", port=port,
-                                log_level="warning", timeout_graceful_shutdown=3)  # fmt: skip
-        server = uvicorn.Server(config)
-        thread = threading.Thread(target=server.run, name="bench-uvicorn", daemon=True)
-        thread.start()
-        deadline = time.monotonic() + 30
-        while not server.started:
-            if time.monotonic() > deadline or not thread.is_alive():
-                raise RuntimeError("the server did not start")
-            time.sleep(0.05)
-        try:
-            yield f"http://127.0.0.1:{port}"
-        finally:
-            server.should_exit = True
-            thread.join(10)
+                            rate_hz=10.0, port=port)  # fmt: skip
+        with serve_in_thread(create_app(settings), port, start_timeout_s=30.0) as url:
+            yield url
 
 
 def robot_get_latencies(base: str) -> list[float]:

@@ -12,15 +12,14 @@ from __future__ import annotations
 
 import contextlib
 import os
-import socket
-import threading
-import time
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
 
 import httpx
 import pytest
+
+from server.inprocess import free_port, serve_in_thread
 
 CHROMIUM = Path("/usr/bin/chromium")
 CHROMIUM_ARGS = [
@@ -48,12 +47,6 @@ def _require_chromium() -> None:
     pytest.skip(f"{CHROMIUM} is missing")
 
 
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return sock.getsockname()[1]
-
-
 @pytest.fixture
 def app_url(tmp_path: Path) -> Iterator[str]:
     """The full app (database, live session, viser scene) under uvicorn on a free port."""
@@ -62,30 +55,10 @@ def app_url(tmp_path: Path) -> Iterator[str]:
     from server.app import create_app
     from server.settings import Settings
 
-    port = _free_port()
+    port = free_port()
     settings = Settings(db_url=f"sqlite:///{tmp_path / 'pavlov.db'}", port=port, viser=True)
     with serve_in_thread(create_app(settings), port) as url:
         yield url
-
-
-@contextlib.contextmanager
-def serve_in_thread(app: Any, port: int) -> Iterator[str]:
-    """Run ``app`` under uvicorn on a daemon thread at 127.0.0.1:port; yield its URL."""
-    import uvicorn
-
-    server = uvicorn.Server(uvicorn.Config(app, host="127.0.0.1", port=port, log_level="warning"))
-    thread = threading.Thread(target=server.run, name="uvicorn", daemon=True)
-    thread.start()
-    deadline = time.monotonic() + 60
-    while not server.started:
-        if not thread.is_alive() or time.monotonic() > deadline:
-            pytest.fail("the app did not start")
-        time.sleep(0.05)
-    try:
-        yield f"http://127.0.0.1:{port}"
-    finally:
-        server.should_exit = True
-        thread.join(timeout=15)
 
 
 def _wait_for_scene(frame, timeout_ms: int) -> None:

@@ -15,13 +15,8 @@ from pathlib import Path
 import httpx
 import pytest
 
-from tests.test_browser import (
-    _free_port,
-    _require_chromium,
-    chromium_page,
-    open_scene,
-    serve_in_thread,
-)
+from server.inprocess import free_port, serve_in_thread
+from tests.test_browser import _require_chromium, chromium_page, open_scene
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -36,7 +31,7 @@ def running_app(tmp_path: Path) -> Iterator[tuple[str, object]]:
     from server.app import create_app
     from server.settings import Settings
 
-    port = _free_port()
+    port = free_port()
     app = create_app(Settings(db_url=f"sqlite:///{tmp_path / 'pavlov.db'}", port=port))
     with serve_in_thread(app, port) as url:
         yield url, app

@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import os
 import signal
-import socket
 import subprocess
 import sys
 import time
@@ -17,6 +16,7 @@ from sqlalchemy import inspect
 
 from core.world import builtin_map_path
 from server.cli import main
+from server.inprocess import free_port
 from storage.db import make_engine, session_factory, transaction
 from storage.models import CameraExample, GridExample
 
@@ -147,15 +147,9 @@ def test_no_command_prints_help_and_exits_2(capsys: pytest.CaptureFixture) -> No
     assert "serve" in capsys.readouterr().err
 
 
-def _free_port() -> int:
-    with socket.socket() as sock:
-        sock.bind(("127.0.0.1", 0))
-        return int(sock.getsockname()[1])
-
-
 @pytest.mark.slow
 def test_serve_answers_and_stops_on_ctrl_c(tmp_path: Path) -> None:
-    port = _free_port()
+    port = free_port()
     url = f"sqlite:///{tmp_path / 'serve.sqlite'}"
     process = subprocess.Popen(
         [sys.executable, "-m", "server", "serve", "--no-viser", "--port", str(port), "--db", url],
