@@ -58,7 +58,8 @@ def scan(
     the ``top_k`` nearest are verified with the pose difference; a candidate with fewer
     feature matches than :data:`~core.views.posediff.MIN_INLIERS` skips the feature
     geometry right after matching (it cannot be feasible by its features; the column check
-    still may make it so), which gives the same views and estimates.
+    still may make it so), which gives the same feasible views, rotations and directions as
+    :func:`~core.views.posediff.pose_difference`.
 
     Returns:
         view index -> estimate, for the feasible views only.

@@ -259,10 +259,10 @@ def planner_values(world: ViewWorld, dest: np.ndarray) -> np.ndarray:
     xy = world.capture.poses[:, :2]
     nb = world.capture.neighbors
     dist = np.where(dest, 0.0, np.inf)
+    valid, hop = nb >= 0, np.maximum(nb, 0)
+    step = np.where(valid, np.linalg.norm(xy[hop] - xy[:, None], axis=2), np.inf)  # (N, K)
     while True:  # Bellman-Ford over the lattice: at most N rounds, a few dozen in practice
-        valid = nb >= 0
-        step = np.linalg.norm(xy[np.maximum(nb, 0)] - xy[:, None], axis=2)
-        via = np.where(valid, dist[np.maximum(nb, 0)] + step, np.inf).min(axis=1)
+        via = (dist[hop] + step).min(axis=1)
         better = np.minimum(dist, via)
         if np.array_equal(better, dist):
             break
