@@ -2,7 +2,8 @@
 
 Commands run on the simulation thread through :meth:`LiveSession.call`
 (:mod:`server.navigation` does the work). Unknown targets are 404 with the valid
-range or names in the message; malformed bodies are 422.
+range or names in the message; malformed bodies are 422; a stop while another controller
+(teaching) drives is 409.
 """
 
 from __future__ import annotations
