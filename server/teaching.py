@@ -23,7 +23,8 @@ transaction; :meth:`TeachingService.undo` writes a new event that restores the v
 before the newest reward or punishment not undone yet. Values live in the database, so a
 restarted server resumes teaching where it stopped.
 
-Threads: the controller runs on the simulation thread and reads values without locking
+Threads: the controller runs on the simulation thread (its scans on one worker thread) and
+reads values without locking
 (each task's values are an immutable array replaced on every change); signals come from
 FastAPI's and viser's threads and are serialised by one lock. Nothing here calls viser.
 """
