@@ -24,9 +24,9 @@ before the newest reward or punishment not undone yet. Values live in the databa
 restarted server resumes teaching where it stopped.
 
 Threads: the controller runs on the simulation thread (its scans on one worker thread) and
-reads values without locking
-(each task's values are an immutable array replaced on every change); signals come from
-FastAPI's and viser's threads and are serialised by one lock. Nothing here calls viser.
+reads values without locking (each task's values are an immutable array replaced on every
+change); signals come from FastAPI's and viser's threads and are serialised by one lock.
+Nothing here calls viser.
 """
 
 from __future__ import annotations
