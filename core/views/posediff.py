@@ -63,7 +63,12 @@ import cv2
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 
-from core.views.columns import ColumnFeatures, column_features, column_pose_difference
+from core.views.columns import (
+    ColumnEstimate,
+    ColumnFeatures,
+    column_features,
+    column_pose_difference,
+)
 from core.views.hamming import hamming_left, hamming_right, mutual_nearest, scratch
 from core.views.outline import column_ranges, outline_points, score_fields, slide_outline
 from core.views.panorama import COLUMN_RAD, HEIGHT, WIDTH
@@ -85,6 +90,7 @@ __all__ = [
     "view_similarity",
     "pose_difference",
     "pose_from_matches",
+    "with_column_estimate",
 ]
 
 SIGNATURE_HARMONICS = 24
@@ -112,8 +118,8 @@ GEOMETRY_GATE = False
 true pairs than false ones (the free-floor test is noisy at door gaps and corners), so the
 distance is estimated but the feature test alone decides."""
 COLUMN_CHECK = True
-"""Whether a pair the features reject may still be made feasible by the column-profile
-check (:mod:`core.views.columns`)."""
+"""Whether, by default, a pair the features reject may still be made feasible by the
+column-profile check (:mod:`core.views.columns`)."""
 ESTIMATOR_VERSION = "4"
 """Names what :func:`pose_difference` computes, for caches of its estimates: change it
 with anything that changes an estimate (3: features, floor outline and column check; 4: the
@@ -517,6 +523,7 @@ def pose_difference(
     *,
     min_inliers: int = MIN_INLIERS,
     min_fraction: float = MIN_INLIER_FRACTION,
+    column_check: bool = COLUMN_CHECK,
 ) -> PoseDiff:
     """D(z_i, z_k): rotation and direction of translation from the two panoramas' features.
 
@@ -528,6 +535,8 @@ def pose_difference(
         view: features of the stored view ``z_i``.
         current: features of the current panorama ``z_k``.
         min_inliers, min_fraction: the feasibility test (see the module docstring).
+        column_check: whether the column-profile check may make a pair feasible that the
+            features reject (off: the features' estimate alone).
 
     Returns:
         The estimate with its reliability (see :class:`PoseDiff`); about 1 ms.
@@ -536,7 +545,7 @@ def pose_difference(
         qi = ti = np.zeros(0, np.int64)
     else:
         qi, ti = match_features(current, view)
-    return pose_from_matches(view, current, qi, ti, min_inliers, min_fraction)
+    return pose_from_matches(view, current, qi, ti, min_inliers, min_fraction, column_check)
 
 
 def pose_from_matches(
@@ -546,6 +555,7 @@ def pose_from_matches(
     ti: np.ndarray,
     min_inliers: int = MIN_INLIERS,
     min_fraction: float = MIN_INLIER_FRACTION,
+    column_check: bool = COLUMN_CHECK,
 ) -> PoseDiff:
     """:func:`pose_difference` given the matches ``(qi, ti)`` of :func:`match_features`
     (indices into ``current`` and ``view``; empty when either has fewer than 2 features,
@@ -554,7 +564,7 @@ def pose_from_matches(
     rotation, _peak = _rotation_from_correlation(corr / view.profile.shape[0])
     nothing = PoseDiff(rotation, float("nan"), 0, 0, 0.0, float("inf"), False, False)
     if len(qi) == 0:
-        return _with_columns(view, current, nothing)
+        return _with_columns(view, current, nothing) if column_check else nothing
     v_k, v_i = current.rows[qi], view.rows[ti]
     ok = (np.abs(v_k) >= MIN_ROW_OFFSET_PX) & (np.abs(v_i) >= MIN_ROW_OFFSET_PX)
     ok &= np.sign(v_k) == np.sign(v_i)
@@ -575,20 +585,28 @@ def pose_from_matches(
         est = _direction_given_rotation(rot, bearings, agree, min_inliers, min_fraction)
         if (est.feasible, est.inliers) > (best.feasible, best.inliers):
             best = est
-    return _with_columns(view, current, _with_geometry(view, current, best))
+    best = _with_geometry(view, current, best)
+    return _with_columns(view, current, best) if column_check else best
 
 
 def _with_columns(view: PanoramaFeatures, current: PanoramaFeatures, est: PoseDiff) -> PoseDiff:
     """``est`` if it is feasible; otherwise the column-profile estimate
-    (:mod:`core.views.columns`) where that one is feasible: its rotation, direction and
-    distance, with its agreeing columns as ``inliers`` and agreeing over geometric columns
-    as ``fraction``."""
-    if est.feasible or not COLUMN_CHECK:
-        return est
-    if view.wall_columns is None or current.wall_columns is None:
+    (:mod:`core.views.columns`) where that one is feasible (:func:`with_column_estimate`)."""
+    if est.feasible or view.wall_columns is None or current.wall_columns is None:
         return est
     col = column_pose_difference(view.wall_columns, current.wall_columns)
-    if col is None or not col.feasible:
+    return with_column_estimate(view, current, est, col)
+
+
+def with_column_estimate(
+    view: PanoramaFeatures, current: PanoramaFeatures, est: PoseDiff, col: ColumnEstimate | None
+) -> PoseDiff:
+    """The features' estimate ``est`` completed by the column check's ``col`` (computed by
+    the caller): ``est`` if it is feasible or ``col`` is not; otherwise ``col``'s rotation,
+    direction and distance, with its agreeing columns as ``inliers`` and agreeing over
+    geometric columns as ``fraction``. :func:`pose_difference` is this with the column
+    check computed only where the features fail."""
+    if est.feasible or col is None or not col.feasible:
         return est
     dist = float(np.hypot(*col.translation))
     at = bool(dist < AT_VIEW_DISTANCE and view_similarity(view, current) >= AT_VIEW_SIMILARITY)

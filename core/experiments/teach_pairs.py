@@ -1,0 +1,322 @@
+"""``pavlov experiment teach_pairs``: the pose difference over every pair of capture poses.
+
+What perception gives the teaching experiment, measured pair by pair against the hidden
+poses. For every ordered pair of capture poses (the current pose ``s``, a stored view at
+pose ``v``) it keeps three estimates: the pose difference as used (features, or the column
+check where the features fail), the features' estimate alone, and the column check's best
+hypothesis whatever its reliability. From them:
+
+- **recall and false areas**: the share of pairs in line of sight judged feasible, by
+  distance, and the share of feasible pairs without line of sight or with the direction
+  more than 45 degrees off;
+- **door links**: pairs in different rooms in line of sight within 8 m, how many are
+  feasible and how many have a *right* estimate (direction within 20 degrees, rotation
+  within 8) from the features or the columns, feasible or not;
+- **every capture pose a stored view**: the bound and the planner's success per task
+  (:mod:`core.experiments.teach_areas`) when all poses are views;
+- **a perfect reliability test**: the same for the teaching experiment's 43 views when a
+  pair is feasible exactly when it has line of sight and some right estimate.
+
+Writes ``DIR/results.json`` and ``DIR/report.md``; the pair table is cached in
+``DIR/pairs.npz`` (reused while the seed, the poses and ``ESTIMATOR_VERSION`` match). About
+3.5 minutes with 2 workers on the built-in map (107,256 pairs; 212 s measured). Progress goes
+to stderr.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import sys
+import time
+from concurrent.futures import ProcessPoolExecutor
+from pathlib import Path
+
+import numpy as np
+
+from core.geometry import cast_rays
+from core.views.capture import CaptureSet, capture_grid, choose_stored_views, doorway_poses
+from core.views.columns import column_pose_difference
+from core.views.posediff import (
+    ESTIMATOR_VERSION,
+    PoseDiff,
+    extract_features,
+    match_features,
+    pose_from_matches,
+    with_column_estimate,
+)
+from core.views.teacher import EmulatedTeacher
+from core.views.training import (
+    ViewWorld,
+    build_view_world,
+    destination_mask,
+    greedy_success,
+    planner_values,
+    reachable,
+)
+from core.world import load_world
+from core.world.model import World
+
+TASKS: tuple[str, ...] = ("A", "B", "Lab")
+RIGHT_DIRECTION_DEG = 20.0
+RIGHT_ROTATION_DEG = 8.0
+FALSE_DIRECTION_DEG = 45.0
+DISTANCE_BINS_M: tuple[float, ...] = (0.0, 1.5, 3.0, 5.0, 8.0)
+FIELDS: tuple[str, ...] = (
+    "feasible", "at_view", "direction",
+    "feat_feasible", "feat_rotation", "feat_direction",
+    "col_rotation", "col_x", "col_y", "col_geometric", "col_agreeing",
+)  # fmt: skip
+"""The (N, N) arrays of the pair table: estimate of the view at pose v seen from pose s."""
+
+_WORKER: dict[str, object] = {}
+
+
+def _log(msg: str) -> None:
+    print(f"[teach_pairs] {msg}", file=sys.stderr, flush=True)
+
+
+def _setup_worker(map_path: str | None, seed: int) -> None:
+    """Each worker renders the same capture grid (deterministic in ``seed``) once."""
+    world = load_world(map_path) if map_path else load_world()
+    capture = capture_grid(world, np.random.default_rng([seed, 0]))
+    _WORKER["features"] = [extract_features(p) for p in capture.panoramas]
+
+
+def _rows(poses: list[int]) -> dict[int, np.ndarray]:
+    """The pair-table rows of the current poses ``poses``: (len(FIELDS), N) each."""
+    feats = _WORKER["features"]
+    n = len(feats)
+    out = {}
+    for s in poses:
+        row = np.full((len(FIELDS), n), np.nan)
+        cur = feats[s]
+        for v in range(n):
+            if v == s:
+                continue
+            view = feats[v]
+            if len(view.descriptors) < 2 or len(cur.descriptors) < 2:
+                qi = ti = np.zeros(0, np.int64)
+            else:
+                qi, ti = match_features(cur, view)
+            alone = pose_from_matches(view, cur, qi, ti, column_check=False)
+            col = column_pose_difference(view.wall_columns, cur.wall_columns)
+            used = with_column_estimate(view, cur, alone, col)
+            row[:, v] = (
+                used.feasible, used.at_view, used.direction,
+                alone.feasible, alone.rotation, alone.direction,
+                *((col.rotation, *col.translation, col.geometric, col.agreeing)
+                  if col is not None else (np.nan, np.nan, np.nan, 0, 0)),
+            )  # fmt: skip
+        out[s] = row
+    return out
+
+
+def pair_table(
+    capture: CaptureSet, map_path: str | None, seed: int, workers: int
+) -> dict[str, np.ndarray]:
+    """The :data:`FIELDS` for every ordered pair of ``capture``'s poses; the diagonal says
+    feasible and at the view."""
+    n = len(capture)
+    table = {name: np.full((n, n), np.nan) for name in FIELDS}
+    chunks = [list(range(k, n, 4 * workers)) for k in range(4 * workers)]
+    done = 0
+    with ProcessPoolExecutor(workers, initializer=_setup_worker, initargs=(map_path, seed)) as ex:
+        for rows in ex.map(_rows, chunks):
+            for s, row in rows.items():
+                for k, name in enumerate(FIELDS):
+                    table[name][s] = row[k]
+            done += len(rows)
+            _log(f"pairs: {done * (n - 1)}/{n * (n - 1)}")
+    for name in ("feasible", "at_view", "feat_feasible"):
+        np.fill_diagonal(table[name], 1.0)
+    return table
+
+
+def _truth(world: World, capture: CaptureSet) -> dict[str, np.ndarray]:
+    """(N, N) distance (m), line of sight, true direction and rotation (rad) per pair."""
+    p = capture.poses
+    n = len(capture)
+    delta = p[None, :, :2] - p[:, None, :2]  # (s, v, 2): view minus current
+    dist = np.linalg.norm(delta, axis=2)
+    sight = np.ones((n, n), dtype=bool)
+    seg = world.segments
+    for s in range(n):
+        others = np.flatnonzero(dist[s] > 1e-9)
+        dirs = delta[s, others] / dist[s, others, None]
+        hit = cast_rays(p[s, :2], dirs, seg.a, seg.b, max_range=float(dist[s].max()) + 1.0)
+        sight[s, others] = ~(hit.distance < dist[s, others] - 1e-6)
+    return {
+        "dist": dist,
+        "sight": sight,
+        "direction": np.arctan2(delta[..., 1], delta[..., 0]) - p[:, None, 2],
+        "rotation": p[None, :, 2] - p[:, None, 2],
+    }
+
+
+def _off(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """|a - b| wrapped to [0, pi] (NaN stays NaN)."""
+    return np.abs((a - b + np.pi) % (2.0 * np.pi) - np.pi)
+
+
+def _world_of(capture: CaptureSet, views: np.ndarray, feasible: np.ndarray,
+              at_view: np.ndarray) -> ViewWorld:  # fmt: skip
+    def estimate(s: int, k: int) -> PoseDiff:
+        v = int(views[k])
+        ok, at = bool(feasible[s, v]), bool(at_view[s, v])
+        return PoseDiff(0.0, float("nan"), 0, 0, 0.0, 0.0, at and ok, ok)
+
+    return build_view_world(capture, views, estimate)
+
+
+def _bounds(world: World, vw: ViewWorld) -> dict[str, dict[str, float]]:
+    out = {}
+    for task in TASKS:
+        dest = destination_mask(vw, EmulatedTeacher(world, task))
+        out[task] = {
+            "bound": float(reachable(vw, dest).mean()),
+            "planner_success": greedy_success(vw, planner_values(vw, dest), dest),
+        }
+    return out
+
+
+def summarise(world: World, capture: CaptureSet, table: dict[str, np.ndarray],
+              views: np.ndarray) -> dict[str, object]:  # fmt: skip
+    """The figures of the module docstring from a :func:`pair_table`."""
+    truth = _truth(world, capture)
+    n = len(capture)
+    off_diag = ~np.eye(n, dtype=bool)
+    sight, dist = truth["sight"] & off_diag, truth["dist"]
+    used = (table["feasible"] == 1) & off_diag
+    alone = (table["feat_feasible"] == 1) & off_diag
+    col_dir = np.arctan2(table["col_y"], table["col_x"])
+    feat_right = (_off(table["feat_direction"], truth["direction"])
+                  < np.radians(RIGHT_DIRECTION_DEG)) & (
+        _off(table["feat_rotation"], truth["rotation"]) < np.radians(RIGHT_ROTATION_DEG))
+    col_right = (_off(col_dir, truth["direction"]) < np.radians(RIGHT_DIRECTION_DEG)) & (
+        _off(table["col_rotation"], truth["rotation"]) < np.radians(RIGHT_ROTATION_DEG))
+    recall = {}
+    for lo, hi in zip(DISTANCE_BINS_M[:-1], DISTANCE_BINS_M[1:], strict=True):
+        band = sight & (dist > lo) & (dist <= hi)
+        recall[f"{lo:g}-{hi:g} m"] = {
+            "pairs": int(band.sum()),
+            "feasible": float(used[band].mean()),
+            "features_alone": float(alone[band].mean()),
+        }
+    wrong_way = _off(table["direction"], truth["direction"]) > np.radians(FALSE_DIRECTION_DEG)
+    moving = used & (table["at_view"] != 1)
+    rooms = np.asarray(capture.rooms, dtype=object)
+    door = (rooms[:, None] != rooms[None, :]) & sight & (dist <= 8.0)
+    at_view = (table["at_view"] == 1) | np.eye(n, dtype=bool)
+    perfect = (sight & (used | feat_right | col_right)) | np.eye(n, dtype=bool)
+    return {
+        "pairs": int(off_diag.sum()),
+        "feasible_pairs": int(used.sum()),
+        "recall_in_line_of_sight": recall,
+        "feasible_without_line_of_sight": float((used & ~sight).sum() / max(used.sum(), 1)),
+        "feasible_more_than_45_deg_off": float(
+            (moving & wrong_way).sum() / max(moving.sum(), 1)
+        ),
+        "door_links": {
+            "pairs": int(door.sum()),
+            "feasible": int((door & used).sum()),
+            "right_features": int((door & feat_right).sum()),
+            "right_columns": int((door & col_right).sum()),
+            "right_either": int((door & (feat_right | col_right)).sum()),
+            "columns_geometric_median_when_right": float(
+                np.median(table["col_geometric"][door & col_right])
+            ) if (door & col_right).any() else None,
+        },
+        "every_pose_a_view": _bounds(
+            world, _world_of(capture, np.arange(n), used | np.eye(n, dtype=bool), at_view)
+        ),
+        "perfect_reliability_test": _bounds(
+            world, _world_of(capture, views, perfect, dist < 0.5)
+        ),
+    }
+
+
+def _report(results: dict[str, object]) -> str:
+    lines = [
+        "# The pose difference over every pair of capture poses",
+        "",
+        f"map {results['map']}, {results['n_capture']} capture poses, "
+        f"{results['pairs']} ordered pairs, estimator version {results['estimator_version']}",
+        "",
+        f"feasible pairs: {results['feasible_pairs']}; of them without line of sight "
+        f"{results['feasible_without_line_of_sight']:.3f}, direction more than 45 degrees off "
+        f"{results['feasible_more_than_45_deg_off']:.3f}",
+        "",
+        "| line of sight, apart | pairs | feasible | features alone |",
+        "| --- | --- | --- | --- |",
+    ]
+    for band, row in results["recall_in_line_of_sight"].items():
+        lines.append(
+            f"| {band} | {row['pairs']} | {row['feasible']:.3f} | {row['features_alone']:.3f} |"
+        )
+    d = results["door_links"]
+    lines += [
+        "",
+        f"door links (different rooms, line of sight within 8 m): {d['pairs']} pairs, "
+        f"{d['feasible']} feasible; a right estimate from the features {d['right_features']}, "
+        f"from the columns {d['right_columns']}, from either {d['right_either']} (median "
+        f"{d['columns_geometric_median_when_right']} geometric columns where the columns are "
+        "right)",
+        "",
+        "| areas | " + " | ".join(f"{t} bound | {t} planner" for t in TASKS) + " |",
+        "| --- | " + " | ".join("--- | ---" for _ in TASKS) + " |",
+    ]
+    for name in ("every_pose_a_view", "perfect_reliability_test"):
+        row = results[name]
+        cells = " | ".join(
+            f"{row[t]['bound']:.3f} | {row[t]['planner_success']:.3f}" for t in TASKS
+        )
+        lines.append(f"| {name} | {cells} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="pavlov experiment teach_pairs", description=__doc__)
+    ap.add_argument("--map", default=None)
+    ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--out", required=True)
+    args = ap.parse_args(argv)
+    if args.workers < 1:
+        raise SystemExit(f"--workers must be at least 1, got {args.workers}")
+    out = Path(args.out)
+    out.mkdir(parents=True, exist_ok=True)
+    t0 = time.perf_counter()
+    world = load_world(args.map) if args.map else load_world()
+    capture = capture_grid(world, np.random.default_rng([args.seed, 0]))
+    views = choose_stored_views(
+        capture.poses[:, :2], 43, np.random.default_rng([args.seed, 1]),
+        include=doorway_poses(world, capture.poses[:, :2]),
+    )  # fmt: skip
+    key = f"{args.seed}:{len(capture)}:{ESTIMATOR_VERSION}:{world.name}"
+    cache = out / "pairs.npz"
+    table = None
+    if cache.exists():
+        saved = np.load(cache, allow_pickle=False)
+        if str(saved["key"]) == key:
+            table = {name: saved[name] for name in FIELDS}
+            _log("pair table read from pairs.npz (0 computed)")
+    if table is None:
+        table = pair_table(capture, args.map, args.seed, args.workers)
+        np.savez_compressed(cache, key=np.array(key), **table)
+    results: dict[str, object] = {
+        "map": world.name,
+        "seed": args.seed,
+        "n_capture": len(capture),
+        "estimator_version": ESTIMATOR_VERSION,
+        **summarise(world, capture, table, views),
+    }
+    results["seconds"] = time.perf_counter() - t0
+    (out / "results.json").write_text(json.dumps(results, indent=2))
+    (out / "report.md").write_text(_report(results))
+    _log(f"done in {results['seconds']:.1f} s -> {out}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main(sys.argv[1:]))

@@ -1,0 +1,92 @@
+"""``pavlov experiment teach_pairs``: the pair table's rows and the figures drawn from it."""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+import numpy as np
+import pytest
+
+from core.experiments import teach_pairs as tp
+from core.views.capture import capture_grid, choose_stored_views, doorway_poses
+from core.views.posediff import ESTIMATOR_VERSION, pose_difference
+from core.world import load_world
+
+
+@pytest.fixture(scope="module")
+def setup():
+    world = load_world()
+    capture = capture_grid(world, np.random.default_rng([0, 0]))
+    views = choose_stored_views(
+        capture.poses[:, :2], 43, np.random.default_rng([0, 1]),
+        include=doorway_poses(world, capture.poses[:, :2]),
+    )  # fmt: skip
+    return world, capture, views
+
+
+def _ideal_table(world, capture) -> dict[str, np.ndarray]:
+    """A pair table as perfect perception within 8 m would fill it."""
+    truth = tp._truth(world, capture)
+    n = len(capture)
+    ok = truth["sight"] & (truth["dist"] <= 8.0)
+    table = {name: np.full((n, n), np.nan) for name in tp.FIELDS}
+    table["feasible"] = table["feat_feasible"] = ok.astype(float)
+    table["at_view"] = (truth["dist"] < 0.5).astype(float)
+    table["direction"] = table["feat_direction"] = truth["direction"]
+    table["feat_rotation"] = truth["rotation"]
+    table["col_geometric"] = table["col_agreeing"] = np.zeros((n, n))
+    for name in ("feasible", "at_view", "feat_feasible"):
+        np.fill_diagonal(table[name], 1.0)
+    return table
+
+
+def test_the_figures_of_perfect_perception(setup) -> None:
+    world, capture, views = setup
+    res = tp.summarise(world, capture, _ideal_table(world, capture), views)
+    for band in res["recall_in_line_of_sight"].values():
+        assert band["feasible"] == 1.0 and band["pairs"] > 0
+    assert res["feasible_without_line_of_sight"] == 0.0
+    assert res["feasible_more_than_45_deg_off"] == 0.0
+    door = res["door_links"]
+    assert door["pairs"] > 100 and door["feasible"] == door["right_features"] == door["pairs"]
+    assert door["right_columns"] == 0 and door["columns_geometric_median_when_right"] is None
+    for name in ("every_pose_a_view", "perfect_reliability_test"):
+        for task in res[name].values():
+            assert task["bound"] == 1.0, name
+
+
+def test_rows_hold_the_estimate_used_and_the_features_alone(setup) -> None:
+    world, capture, _ = setup
+    tp._setup_worker(None, 0)
+    feats = tp._WORKER["features"]
+    s = 40
+    row = tp._rows([s])[s]
+    assert np.isnan(row[:, s]).all()  # the diagonal is filled by pair_table
+    k = {name: i for i, name in enumerate(tp.FIELDS)}
+    for v in (0, 41, 120, 300):
+        used = pose_difference(feats[v], feats[s])
+        alone = pose_difference(feats[v], feats[s], column_check=False)
+        assert row[k["feasible"], v] == used.feasible
+        assert row[k["feat_feasible"], v] == alone.feasible
+        assert row[k["feat_rotation"], v] == pytest.approx(alone.rotation)
+        assert np.isnan(row[k["direction"], v]) == np.isnan(used.direction)
+    used_all, alone_all = np.nansum(row[k["feasible"]]), np.nansum(row[k["feat_feasible"]])
+    assert used_all >= alone_all and used_all > 0  # the columns only add
+
+
+def test_a_cached_table_is_read_back_and_reported(setup, tmp_path: Path, capsys) -> None:
+    world, capture, _ = setup
+    key = f"0:{len(capture)}:{ESTIMATOR_VERSION}:{world.name}"
+    np.savez_compressed(tmp_path / "pairs.npz", key=np.array(key), **_ideal_table(world, capture))
+    assert tp.main(["--out", str(tmp_path)]) == 0
+    assert "(0 computed)" in capsys.readouterr().err
+    res = json.loads((tmp_path / "results.json").read_text())
+    assert res["feasible_without_line_of_sight"] == 0.0
+    assert res["estimator_version"] == ESTIMATOR_VERSION
+    assert "| every_pose_a_view | 1.000 |" in (tmp_path / "report.md").read_text()
+
+
+def test_bad_worker_counts_are_refused(tmp_path: Path) -> None:
+    with pytest.raises(SystemExit, match="--workers must be at least 1"):
+        tp.main(["--workers", "0", "--out", str(tmp_path)])
