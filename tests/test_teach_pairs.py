@@ -9,20 +9,13 @@ import numpy as np
 import pytest
 
 from core.experiments import teach_pairs as tp
-from core.views.capture import capture_grid, choose_stored_views, doorway_poses
+from core.experiments.teach import experiment_views
 from core.views.posediff import ESTIMATOR_VERSION, pose_difference
-from core.world import load_world
 
 
 @pytest.fixture(scope="module")
 def setup():
-    world = load_world()
-    capture = capture_grid(world, np.random.default_rng([0, 0]))
-    views = choose_stored_views(
-        capture.poses[:, :2], 43, np.random.default_rng([0, 1]),
-        include=doorway_poses(world, capture.poses[:, :2]),
-    )  # fmt: skip
-    return world, capture, views
+    return experiment_views(None, 0)
 
 
 def _ideal_table(world, capture) -> dict[str, np.ndarray]:

@@ -24,7 +24,7 @@ import numpy as np
 
 from core.experiments.teach_areas import area_report, area_variants
 from core.views.cache import MemoryPoseDiffCache, PoseDiffCache, fill_cache
-from core.views.capture import capture_grid, choose_stored_views, doorway_poses
+from core.views.capture import CaptureSet, capture_grid, choose_stored_views, doorway_poses
 from core.views.posediff import ESTIMATOR_VERSION, extract_features, pose_difference
 from core.views.td import TDParams
 from core.views.teacher import EmulatedTeacher
@@ -38,6 +38,7 @@ from core.views.training import (
 )
 from core.views.values import init_values
 from core.world import load_world
+from core.world.model import World
 
 TASKS: tuple[str, ...] = ("A", "B", "Lab")
 PoseCacheFactory = Callable[[str, object, str], PoseDiffCache]
@@ -47,6 +48,23 @@ N_VIEWS = 43
 
 def _log(msg: str) -> None:
     print(f"[teach] {msg}", file=sys.stderr, flush=True)
+
+
+def experiment_views(
+    map_path: str | None, seed: int, *, doorway_views: bool = True
+) -> tuple[World, CaptureSet, np.ndarray]:
+    """The experiment's world (``map_path`` or the built-in map), its capture grid (headings
+    from ``[seed, 0]``) and its :data:`N_VIEWS` stored views (doorways first, the rest by
+    farthest-point sampling from ``[seed, 1]``)."""
+    world = load_world(map_path) if map_path else load_world()
+    capture = capture_grid(world, np.random.default_rng([seed, 0]))
+    views = choose_stored_views(
+        capture.poses[:, :2],
+        N_VIEWS,
+        np.random.default_rng([seed, 1]),
+        include=doorway_poses(world, capture.poses[:, :2]) if doorway_views else None,
+    )
+    return world, capture, views
 
 
 def posediff_quality(capture, views, cache) -> dict[str, float]:
@@ -240,14 +258,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    world = load_world(args.map) if args.map else load_world()
-    capture = capture_grid(world, np.random.default_rng([args.seed, 0]))
-    views = choose_stored_views(
-        capture.poses[:, :2],
-        N_VIEWS,
-        np.random.default_rng([args.seed, 1]),
-        include=doorway_poses(world, capture.poses[:, :2]) if args.doorway_views else None,
-    )
+    world, capture, views = experiment_views(args.map, args.seed, doorway_views=args.doorway_views)
     _log(
         f"{len(capture)} capture poses, {len(views)} stored views "
         f"({time.perf_counter() - t0:.1f} s)"

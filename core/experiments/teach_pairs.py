@@ -34,8 +34,9 @@ from pathlib import Path
 
 import numpy as np
 
+from core.experiments.teach import TASKS, experiment_views
 from core.geometry import cast_rays
-from core.views.capture import CaptureSet, capture_grid, choose_stored_views, doorway_poses
+from core.views.capture import CaptureSet, capture_grid
 from core.views.columns import column_pose_difference
 from core.views.posediff import (
     ESTIMATOR_VERSION,
@@ -57,7 +58,6 @@ from core.views.training import (
 from core.world import load_world
 from core.world.model import World
 
-TASKS: tuple[str, ...] = ("A", "B", "Lab")
 RIGHT_DIRECTION_DEG = 20.0
 RIGHT_ROTATION_DEG = 8.0
 FALSE_DIRECTION_DEG = 45.0
@@ -182,7 +182,8 @@ def _bounds(world: World, vw: ViewWorld) -> dict[str, dict[str, float]]:
 
 def summarise(world: World, capture: CaptureSet, table: dict[str, np.ndarray],
               views: np.ndarray) -> dict[str, object]:  # fmt: skip
-    """The figures of the module docstring from a :func:`pair_table`."""
+    """The figures of the module docstring from a :func:`pair_table` (``views``: the
+    teaching experiment's stored views, for the perfect reliability test)."""
     truth = _truth(world, capture)
     n = len(capture)
     off_diag = ~np.eye(n, dtype=bool)
@@ -287,12 +288,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    world = load_world(args.map) if args.map else load_world()
-    capture = capture_grid(world, np.random.default_rng([args.seed, 0]))
-    views = choose_stored_views(
-        capture.poses[:, :2], 43, np.random.default_rng([args.seed, 1]),
-        include=doorway_poses(world, capture.poses[:, :2]),
-    )  # fmt: skip
+    world, capture, views = experiment_views(args.map, args.seed)
     key = f"{args.seed}:{len(capture)}:{ESTIMATOR_VERSION}:{world.name}"
     cache = out / "pairs.npz"
     table = None
