@@ -70,6 +70,7 @@ FIELDS: tuple[str, ...] = (
 """The (N, N) arrays of the pair table: estimate of the view at pose v seen from pose s."""
 
 _WORKER: dict[str, object] = {}
+"""In a worker process: the features of every capture pose (set by :func:`_setup_worker`)."""
 
 
 def _log(msg: str) -> None:
@@ -116,7 +117,9 @@ def pair_table(
     capture: CaptureSet, map_path: str | None, seed: int, workers: int
 ) -> dict[str, np.ndarray]:
     """The :data:`FIELDS` for every ordered pair of ``capture``'s poses; the diagonal says
-    feasible and at the view."""
+    feasible and at the view. ``capture`` must be the grid of ``map_path`` and ``seed``:
+    each of the ``workers`` processes renders it again rather than receive 25 MB of
+    panoramas."""
     n = len(capture)
     table = {name: np.full((n, n), np.nan) for name in FIELDS}
     chunks = [list(range(k, n, 4 * workers)) for k in range(4 * workers)]
