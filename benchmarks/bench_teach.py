@@ -16,7 +16,7 @@ percentile are printed. ``view_database_build_s`` is the first start's capture a
 
 ``teach_step_ms_*``: the simulation step's duration while the controller teaches, stepped at
 the session's rate (10 Hz) for ``paced_steps`` steps, with the scans beside the simulation
-(the default) and, for ``teach_step_ms_max_inline``, inside the step (``scan_lag_steps=0``).
+(the default) and, for ``teach_step_ms_max_inline``, inside the step (``scan_lag_s=0``).
 """
 
 from __future__ import annotations
@@ -37,6 +37,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 from core.world import load_world  # noqa: E402
 from server.live import LiveSession  # noqa: E402
 from server.scene import SceneAdapter  # noqa: E402
+from server.teach_controller import lag_steps  # noqa: E402
 from server.teaching import TeachingService  # noqa: E402
 from storage.db import make_engine, session_factory, transaction  # noqa: E402
 from storage.migrate import upgrade  # noqa: E402
@@ -81,7 +82,7 @@ def run(repeats: int, steps: int = 100) -> dict[str, float | int]:
                 pose = views.poses[0].copy()
                 live.call(lambda s: setattr(s.sim, "true_pose", pose))
                 teaching.start("Room A").result(5.0)
-                for _ in range(teaching.config.scan_lag_steps + 1):
+                for _ in range(lag_steps(teaching.config.scan_lag_s, live.rate_hz) + 1):
                     live.step_once()  # one decision: the active fields of a real scan
                 times = []
                 for _ in range(repeats):
@@ -90,7 +91,7 @@ def run(repeats: int, steps: int = 100) -> dict[str, float | int]:
                     times.append(panel.last_reward_to_scene_ms)
                 active = len(teaching.active_fields()[0])
                 background = _paced_steps(live, teaching, steps)
-                teaching.config = replace(teaching.config, scan_lag_steps=0)
+                teaching.config = replace(teaching.config, scan_lag_s=0.0)
                 inline = _paced_steps(live, teaching, steps)
         finally:
             engine.dispose()

@@ -11,9 +11,10 @@ wanders and looks again every few steps.
 **The scan runs beside the simulation.** Verifying all 43 stored views takes about 120 ms,
 more than one step at 10 Hz, so :meth:`TeachController.act` renders the panorama on the
 simulation thread and hands the scan to one worker thread; the robot keeps its last command
-(or stands, before its first target) and the result is applied exactly ``scan_lag_steps``
-(:class:`server.teaching.TeachConfig`) steps later, waiting for it there if it is late. So
-the simulation does not stall, and a run is the same however fast the machine is.
+(or stands, before its first target) and the result is applied exactly
+:func:`lag_steps` steps later (``scan_lag_s`` of :class:`server.teaching.TeachConfig`,
+0.2 s: 2 steps at 10 Hz, 10 at 50 Hz), waiting for it there if it is late. So the
+simulation does not stall, and a run is the same however fast the machine is.
 :meth:`TeachController.decide` does both at once (tests and the API's scan).
 
 Reads only the live panorama, the odometry, the bumpers and the task's values.
@@ -37,7 +38,7 @@ from server.live import LiveSession
 if TYPE_CHECKING:
     from server.teaching import TaskInfo, TeachingService
 
-__all__ = ["EXTRAS_KEY", "TeachController", "feasible_views"]
+__all__ = ["EXTRAS_KEY", "TeachController", "feasible_views", "lag_steps"]
 
 EXTRAS_KEY = "teach"
 """``LiveState.extras["teach"]``: ``{"task", "feasible", "target", "decisions", "epsilon"}``
@@ -64,6 +65,15 @@ def feasible_views(
     return scan(features, index, top_k=len(index) if top_k is None else top_k)
 
 
+def lag_steps(lag_s: float, rate_hz: float) -> int:
+    """Steps between a scan's panorama and its decision: ``lag_s`` seconds of simulated time
+    at ``rate_hz`` steps per second, at least one (0 when ``lag_s`` is 0: the scan is
+    applied in the step that took the panorama)."""
+    if lag_s <= 0.0:
+        return 0
+    return max(1, math.ceil(lag_s * rate_hz - 1e-9))
+
+
 def _wrap(angle: float) -> float:
     return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
@@ -75,6 +85,7 @@ class _PendingScan:
 
     found: Future
     odometry: np.ndarray
+    lag: int
     steps: int = 0
 
 
@@ -118,21 +129,20 @@ class TeachController:
             return self._acted_from.copy(), after.copy(), False
 
     def act(self, session: LiveSession, obs: dict[str, np.ndarray]) -> tuple[float, float]:
-        """One step: start a scan when a decision is due, apply it ``scan_lag_steps`` later,
+        """One step: start a scan when a decision is due, apply it :func:`lag_steps` later,
         and meanwhile turn towards the target and move."""
         odom = np.asarray(obs["odometry"], dtype=np.float64)
         bumped = bool(np.any(obs["bumpers"]))
         self._steps += 1
         if self._pending is not None:
             self._pending.steps += 1
-            if self._pending.steps >= self.config.scan_lag_steps:
+            if self._pending.steps >= self._pending.lag:
                 pending, self._pending = self._pending, None
                 self._apply(session, pending.found.result(), pending.odometry)
         elif self._decision_due(odom, bumped):
-            self._start_scan(session, odom)
-            if self.config.scan_lag_steps == 0:
-                pending, self._pending = self._pending, None
-                assert pending is not None
+            pending = self._start_scan(session, odom)
+            if pending.lag == 0:
+                self._pending = None
                 self._apply(session, pending.found.result(), pending.odometry)
         cfg = self.config
         if self.target is None:
@@ -166,11 +176,13 @@ class TeachController:
     def _scan(self, features: PanoramaFeatures) -> dict[int, PoseDiff]:
         return feasible_views(features, self.views.index, self.config.top_k)
 
-    def _start_scan(self, session: LiveSession, odom: np.ndarray) -> None:
+    def _start_scan(self, session: LiveSession, odom: np.ndarray) -> _PendingScan:
         panorama = session.sim.render_panorama()  # the sim's state: on this thread
         found = _scans().submit(lambda: self._scan(extract_features(panorama)))
-        self._pending = _PendingScan(found, odom.copy())
+        lag = lag_steps(self.config.scan_lag_s, session.rate_hz)
+        self._pending = _PendingScan(found, odom.copy(), lag)
         self._due = False
+        return self._pending
 
     def _apply(self, session: LiveSession, found: dict[int, PoseDiff], odom: np.ndarray) -> None:
         """Choose a target from a scan taken at odometry ``odom``; publish the decision."""

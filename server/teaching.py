@@ -98,7 +98,7 @@ class TeachConfig:
     decay: float = 0.95  # epsilon is multiplied by this every `epoch_decisions` decisions
     epoch_decisions: int = 100
     top_k: int | None = None  # stored views verified per scan (None: all, ~120 ms for 43)
-    scan_lag_steps: int = 2  # a decision applies this many steps after its panorama
+    scan_lag_s: float = 0.2  # a decision applies this long (sim time) after its panorama
     step_m: float = 0.5  # the fixed step towards the target, metres of odometry
     max_decision_steps: int = 40  # simulator steps before deciding again anyway
     rescan_steps: int = 5  # steps between scans while nothing is feasible (wandering)

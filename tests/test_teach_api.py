@@ -16,6 +16,7 @@ from fastapi.testclient import TestClient
 
 from server.app import create_app
 from server.settings import Settings
+from server.teach_controller import lag_steps
 from server.teaching import EXTRAS_KEY, MODE, TeachingService
 
 TASK = "Room A"
@@ -276,7 +277,7 @@ def test_navigation_stop_leaves_teaching_running(task_client: TestClient) -> Non
     response = task_client.post("/api/navigate", json={"action": "stop"})
     assert response.status_code == 409
     assert "'teach'" in response.json()["detail"] and "/api/teach/" in response.json()["detail"]
-    for _ in range(teaching_of(task_client).config.scan_lag_steps):
+    for _ in range(lag_steps(teaching_of(task_client).config.scan_lag_s, live.rate_hz)):
         state = live.step_once()
     assert state.mode == MODE and EXTRAS_KEY in state.extras  # still teaching: it decided
     assert task_client.post(f"/api/teach/{URL_TASK}/stop").json()["mode"] == "manual"
@@ -293,13 +294,28 @@ def test_the_controller_sees_the_view_it_stands_on(task_client: TestClient) -> N
     task_client.post(f"/api/teach/{URL_TASK}/start")
     state = live.step_once()  # the scan starts from here; the robot stands until it is in
     assert EXTRAS_KEY not in state.extras
-    for _ in range(teaching.config.scan_lag_steps):
+    for _ in range(lag_steps(teaching.config.scan_lag_s, live.rate_hz)):
         assert np.allclose(state.true_pose, pose)  # standing while the first scan runs
         state = live.step_once()
     shown = state.extras[EXTRAS_KEY]
     assert int(views.ids[0]) in shown["feasible"]
     fields = teaching.controller.fields()
     assert fields is not None and 0 in fields[0].tolist()
+
+
+def test_the_scan_lag_is_simulated_time() -> None:
+    assert [lag_steps(0.2, hz) for hz in (0.5, 10.0, 50.0)] == [1, 2, 10]
+    assert lag_steps(0.0, 10.0) == 0  # the scan inside the step
+
+
+def test_at_50_hz_the_first_decision_comes_ten_steps_after_its_panorama(
+    task_client: TestClient,
+) -> None:
+    live = task_client.app.state.live
+    live.set_rate(50.0)
+    task_client.post(f"/api/teach/{URL_TASK}/start")
+    shown = [EXTRAS_KEY in live.step_once().extras for _ in range(12)]
+    assert shown == [False] * 10 + [True, True]
 
 
 def test_the_controller_keeps_its_target_until_the_feasible_set_changes(
