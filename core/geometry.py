@@ -122,6 +122,31 @@ def cast_rays(
     )
 
 
+def line_of_sight(
+    sources: np.ndarray, targets: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray
+) -> np.ndarray:
+    """Whether the straight line from each source to each target crosses no segment.
+
+    Args:
+        sources: (N, 2) points, metres.
+        targets: (V, 2) points, metres.
+        seg_a, seg_b: (W, 2) segment end points.
+
+    Returns:
+        (N, V) bool; True also where a target coincides with its source.
+    """
+    sources = np.asarray(sources, dtype=np.float64)
+    targets = np.asarray(targets, dtype=np.float64)
+    clear = np.ones((len(sources), len(targets)), dtype=bool)
+    for i, p in enumerate(sources):
+        delta = targets - p[None]
+        dist = np.hypot(delta[:, 0], delta[:, 1])
+        far = dist >= 1e-9
+        hits = cast_rays(p, delta[far] / dist[far, None], seg_a, seg_b, max_range=dist[far, None])
+        clear[i, far] = ~np.isfinite(hits.distance)
+    return clear
+
+
 def point_segment_distance(points: np.ndarray, seg_a: np.ndarray, seg_b: np.ndarray) -> np.ndarray:
     """Distance from each point to each segment.
 

@@ -30,6 +30,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
+from core.geometry import wrap_angle
 from core.views.posediff import PanoramaFeatures, PoseDiff, extract_features
 from core.views.scan import StoredViewIndex, scan
 from core.views.td import epsilon_rejection
@@ -72,10 +73,6 @@ def lag_steps(lag_s: float, rate_hz: float) -> int:
     if lag_s <= 0.0:
         return 0
     return max(1, math.ceil(lag_s * rate_hz - 1e-9))
-
-
-def _wrap(angle: float) -> float:
-    return (angle + math.pi) % (2.0 * math.pi) - math.pi
 
 
 @dataclass
@@ -152,7 +149,7 @@ class TeachController:
         if bumped:
             self._due = True
             return (-0.1, 0.0)
-        error = _wrap(self._bearing_goal - float(odom[2]))
+        error = float(wrap_angle(self._bearing_goal - float(odom[2])))
         omega = float(np.clip(cfg.turn_gain * error, -cfg.max_turn, cfg.max_turn))
         v = cfg.speed if abs(error) < cfg.aligned_rad else 0.0
         return (v, omega)

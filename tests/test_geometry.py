@@ -8,7 +8,7 @@ import numpy as np
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from core.geometry import cast_rays, points_in_polygon, polygon_self_intersects
+from core.geometry import cast_rays, line_of_sight, points_in_polygon, polygon_self_intersects
 
 coord = st.floats(-10, 10, allow_nan=False, allow_infinity=False)
 
@@ -66,3 +66,11 @@ def test_polygon_helpers():
     assert polygon_self_intersects(bowtie) == (0, 2)
     inside = points_in_polygon(np.array([[1, 1], [3, 1], [-0.1, 1]]), square)
     assert inside.tolist() == [True, False, False]
+
+
+def test_line_of_sight_is_blocked_by_a_wall_between_the_points():
+    wall_a, wall_b = np.array([[1.0, -1.0]]), np.array([[1.0, 1.0]])  # x = 1, y in [-1, 1]
+    sources = np.array([[0.0, 0.0]])
+    targets = np.array([[2.0, 0.0], [0.5, 0.0], [2.0, 3.0], [0.0, 0.0]])
+    clear = line_of_sight(sources, targets, wall_a, wall_b)
+    assert clear.tolist() == [[False, True, True, True]]  # behind, short of it, past its end, here

@@ -23,19 +23,13 @@ from pathlib import Path
 import numpy as np
 
 from core.experiments.teach_areas import area_report, area_variants
+from core.geometry import line_of_sight
 from core.views.cache import MemoryPoseDiffCache, PoseDiffCache, fill_cache
 from core.views.capture import CaptureSet, capture_grid, choose_stored_views, doorway_poses
 from core.views.posediff import ESTIMATOR_VERSION, extract_features, pose_difference
 from core.views.td import TDParams
 from core.views.teacher import EmulatedTeacher
-from core.views.training import (
-    build_view_world,
-    destination_mask,
-    greedy_success,
-    planner_values,
-    reachable,
-    train_task,
-)
+from core.views.training import build_view_world, destination_mask, greedy_success, train_task
 from core.views.values import init_values
 from core.world import load_world
 from core.world.model import World
@@ -104,24 +98,28 @@ def posediff_quality(capture, views, cache) -> dict[str, float]:
     }
 
 
+def views_in_sight(world: World, capture: CaptureSet, views: np.ndarray) -> np.ndarray:
+    """(N, V) bool: a clear line from each capture pose to each stored view (hidden poses)."""
+    xy = capture.poses[:, :2]
+    return line_of_sight(xy, xy[np.asarray(views)], world.segments.a, world.segments.b)
+
+
 def oracle_estimates(world, capture, views, radius: float):
     """``estimate(s, v)`` whose feasibility the hidden poses decide: view ``v`` is feasible
     from capture pose ``s`` when it lies within ``radius`` metres in line of sight; the robot
     is at the view within 0.5 m; the direction is the true bearing. For the upper bound
     only -- never used by the live app."""
-    from core.geometry import cast_rays
     from core.views.posediff import PoseDiff
 
     p = capture.poses
-    seg = world.segments
+    sight = views_in_sight(world, capture, views)
 
     def estimate(s: int, v: int) -> PoseDiff:
         delta = p[views[v], :2] - p[s, :2]
         dist = float(np.hypot(*delta))
         if dist < 0.5:
             return PoseDiff(0.0, float("nan"), 1, 1, 1.0, 0.0, True, True, dist)
-        hit = cast_rays(p[s, :2], (delta / dist)[None], seg.a, seg.b, max_range=dist)
-        ok = bool(not np.isfinite(hit.distance[0]) and dist <= radius)
+        ok = bool(sight[s, v] and dist <= radius)
         bearing = float(np.arctan2(delta[1], delta[0]) - p[s, 2])
         return PoseDiff(0.0, bearing, 1, 1, 1.0, 0.0, False, ok, dist)
 
@@ -297,9 +295,8 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         capture, views, oracle_estimates(world, capture, views, args.oracle_radius), move=args.move
     )
     vw = ideal_world if args.areas == "oracle" else image_world
-    sight = build_view_world(capture, views, oracle_estimates(world, capture, views, np.inf))
     areas = area_report(
-        area_variants(image_world, ideal_world, sight.feasible_mask),
+        area_variants(image_world, ideal_world, views_in_sight(world, capture, views)),
         {t: destination_mask(vw, EmulatedTeacher(world, t)) for t in TASKS},
     )
     params = TDParams(epochs=10) if args.quick else TDParams()
@@ -353,10 +350,9 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
                 final_values[task] = runs[0].values.copy()
             _log(f"{task} {pol}: success {succ[:, -1].mean():.3f}, epochs_to_90 {e90}")
         untrained = init_values(1, len(views), np.random.default_rng([args.seed, 9]))[0]
-        dest = destination_mask(vw, teacher)
-        entry["untrained_success"] = greedy_success(vw, untrained, dest)
-        entry["reachable"] = float(reachable(vw, dest).mean())
-        entry["planner_success"] = greedy_success(vw, planner_values(vw, dest), dest)
+        entry["untrained_success"] = greedy_success(vw, untrained, destination_mask(vw, teacher))
+        allowed = areas["ideal" if args.areas == "oracle" else "images"]["tasks"][task]
+        entry["reachable"], entry["planner_success"] = allowed["bound"], allowed["planner_success"]
         entry["success_rate"] = entry["policies"][policies[0]]["success_rate"]
         entry["epochs_to_90"] = {
             p: entry["policies"][p]["epochs_to_90_mean_curve"] for p in policies

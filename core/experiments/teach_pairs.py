@@ -35,7 +35,8 @@ from pathlib import Path
 import numpy as np
 
 from core.experiments.teach import TASKS, experiment_views
-from core.geometry import cast_rays
+from core.experiments.teach_areas import area_report
+from core.geometry import line_of_sight, wrap_angle
 from core.views.capture import CaptureSet, capture_grid
 from core.views.columns import column_pose_difference
 from core.views.posediff import (
@@ -47,14 +48,7 @@ from core.views.posediff import (
     with_column_estimate,
 )
 from core.views.teacher import EmulatedTeacher
-from core.views.training import (
-    ViewWorld,
-    build_view_world,
-    destination_mask,
-    greedy_success,
-    planner_values,
-    reachable,
-)
+from core.views.training import ViewWorld, build_view_world, destination_mask
 from core.world import load_world
 from core.world.model import World
 
@@ -139,16 +133,9 @@ def pair_table(
 def _truth(world: World, capture: CaptureSet) -> dict[str, np.ndarray]:
     """(N, N) distance (m), line of sight, true direction and rotation (rad) per pair."""
     p = capture.poses
-    n = len(capture)
     delta = p[None, :, :2] - p[:, None, :2]  # (s, v, 2): view minus current
     dist = np.linalg.norm(delta, axis=2)
-    sight = np.ones((n, n), dtype=bool)
-    seg = world.segments
-    for s in range(n):
-        others = np.flatnonzero(dist[s] > 1e-9)
-        dirs = delta[s, others] / dist[s, others, None]
-        hit = cast_rays(p[s, :2], dirs, seg.a, seg.b, max_range=float(dist[s].max()) + 1.0)
-        sight[s, others] = ~(hit.distance < dist[s, others] - 1e-6)
+    sight = line_of_sight(p[:, :2], p[:, :2], world.segments.a, world.segments.b)
     return {
         "dist": dist,
         "sight": sight,
@@ -159,7 +146,7 @@ def _truth(world: World, capture: CaptureSet) -> dict[str, np.ndarray]:
 
 def _off(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """|a - b| wrapped to [0, pi] (NaN stays NaN)."""
-    return np.abs((a - b + np.pi) % (2.0 * np.pi) - np.pi)
+    return np.abs(wrap_angle(a - b))
 
 
 def _world_of(capture: CaptureSet, views: np.ndarray, feasible: np.ndarray,
@@ -172,15 +159,12 @@ def _world_of(capture: CaptureSet, views: np.ndarray, feasible: np.ndarray,
     return build_view_world(capture, views, estimate)
 
 
-def _bounds(world: World, vw: ViewWorld) -> dict[str, dict[str, float]]:
-    out = {}
-    for task in TASKS:
-        dest = destination_mask(vw, EmulatedTeacher(world, task))
-        out[task] = {
-            "bound": float(reachable(vw, dest).mean()),
-            "planner_success": greedy_success(vw, planner_values(vw, dest), dest),
-        }
-    return out
+def _bounds(world: World, **worlds: ViewWorld) -> dict[str, dict[str, dict[str, float]]]:
+    """Per view world, per task: the bound and the planner's success (the teaching report's
+    :func:`~core.experiments.teach_areas.area_report`)."""
+    first = next(iter(worlds.values()))
+    dests = {t: destination_mask(first, EmulatedTeacher(world, t)) for t in TASKS}
+    return {name: row["tasks"] for name, row in area_report(worlds, dests).items()}
 
 
 def summarise(world: World, capture: CaptureSet, table: dict[str, np.ndarray],
@@ -231,11 +215,12 @@ def summarise(world: World, capture: CaptureSet, table: dict[str, np.ndarray],
                 np.median(table["col_geometric"][door & col_right])
             ) if (door & col_right).any() else None,
         },
-        "every_pose_a_view": _bounds(
-            world, _world_of(capture, np.arange(n), used | np.eye(n, dtype=bool), at_view)
-        ),
-        "perfect_reliability_test": _bounds(
-            world, _world_of(capture, views, perfect, dist < 0.5)
+        **_bounds(
+            world,
+            every_pose_a_view=_world_of(
+                capture, np.arange(n), used | np.eye(n, dtype=bool), at_view
+            ),
+            perfect_reliability_test=_world_of(capture, views, perfect, dist < 0.5),
         ),
     }
 
