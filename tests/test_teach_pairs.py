@@ -47,6 +47,18 @@ def test_the_figures_of_perfect_perception(setup) -> None:
     for name in ("every_pose_a_view", "perfect_reliability_test"):
         for task in res[name].values():
             assert task["bound"] == 1.0, name
+    # Here every pair in line of sight has a right estimate, at any distance: the areas are
+    # line of sight without the teaching experiment's 8 m limit. Teaching them stays within
+    # the bound and reaches the destination from most poses with some seed (A: 0.89, 0.54,
+    # 0.54 -- the long corridor links make its values harder to learn than --areas oracle's).
+    for name, task in res["perfect_reliability_test"].items():
+        runs = task["taught_success_per_seed"]
+        assert len(runs) == tp.TAUGHT_SEEDS and max(runs) <= task["bound"]
+        assert max(runs) >= 0.85, name
+    for pairs in res["rotation"].values():
+        assert pairs["pairs"] > 100 and pairs["features_rotation_right"] == 1.0
+        assert pairs["features_direction_right_where_rotation_right"] == 1.0
+        assert pairs["columns_rotation_right"] == 0.0  # the ideal table has no column estimate
 
 
 def test_rows_hold_the_estimate_used_and_the_features_alone(setup) -> None:

@@ -14,8 +14,13 @@ hypothesis whatever its reliability. From them:
   within 8) from the features or the columns, feasible or not;
 - **every capture pose a stored view**: the bound and the planner's success per task
   (:mod:`core.experiments.teach_areas`) when all poses are views;
+- **the rotation across doors**: for the door links and for the pairs in one room in line of
+  sight within 8 m, the share whose rotation the features or the columns get right, and the
+  share of the features' directions that are right where their rotation is;
 - **a perfect reliability test**: the same for the teaching experiment's 43 views when a
-  pair is feasible exactly when it has line of sight and some right estimate.
+  pair is feasible exactly when it has line of sight and some right estimate, and what
+  teaching (epsilon-rejection, the paper's parameters, :data:`TAUGHT_SEEDS` seeds) reaches
+  on those areas.
 
 Writes ``DIR/results.json`` and ``DIR/report.md``; the pair table is cached in
 ``DIR/pairs.npz`` (reused while the seed, the poses and ``ESTIMATOR_VERSION`` match). About
@@ -48,10 +53,12 @@ from core.views.posediff import (
     with_column_estimate,
 )
 from core.views.teacher import EmulatedTeacher
-from core.views.training import ViewWorld, build_view_world, destination_mask
+from core.views.training import ViewWorld, build_view_world, destination_mask, train_task
 from core.world import load_world
 from core.world.model import World
 
+TAUGHT_SEEDS = 3
+"""Learning seeds per task for the teaching on the perfect reliability test's areas."""
 RIGHT_DIRECTION_DEG = 20.0
 RIGHT_ROTATION_DEG = 8.0
 FALSE_DIRECTION_DEG = 45.0
@@ -167,6 +174,44 @@ def _bounds(world: World, **worlds: ViewWorld) -> dict[str, dict[str, dict[str, 
     return {name: row["tasks"] for name, row in area_report(worlds, dests).items()}
 
 
+def taught_success(world: World, view_world: ViewWorld, seeds: int = TAUGHT_SEEDS,
+                   seed: int = 0) -> dict[str, list[float]]:  # fmt: skip
+    """Per task, the greedy success after teaching with epsilon-rejection and the paper's
+    parameters, one entry per learning seed (generators ``[seed, 7, k]``, as in the teaching
+    experiment)."""
+    return {
+        t: [
+            train_task(view_world, EmulatedTeacher(world, t), np.random.default_rng([seed, 7, k]))
+            .success[-1]
+            for k in range(seeds)
+        ]
+        for t in TASKS
+    }
+
+
+def _rotation_figures(table: dict[str, np.ndarray], truth: dict[str, np.ndarray],
+                      pairs: np.ndarray) -> dict[str, float | int]:  # fmt: skip
+    """Over the (N, N) bool ``pairs``: how often the features' and the columns' rotation is
+    right, and how often the features' direction is right where their rotation is."""
+    feat_rot = _off(table["feat_rotation"], truth["rotation"])[pairs] < np.radians(
+        RIGHT_ROTATION_DEG
+    )
+    col_rot = _off(table["col_rotation"], truth["rotation"])[pairs] < np.radians(
+        RIGHT_ROTATION_DEG
+    )
+    feat_dir = _off(table["feat_direction"], truth["direction"])[pairs] < np.radians(
+        RIGHT_DIRECTION_DEG
+    )
+    return {
+        "pairs": int(pairs.sum()),
+        "features_rotation_right": float(feat_rot.mean()) if pairs.any() else 0.0,
+        "columns_rotation_right": float(col_rot.mean()) if pairs.any() else 0.0,
+        "features_direction_right_where_rotation_right": (
+            float(feat_dir[feat_rot].mean()) if feat_rot.any() else None
+        ),
+    }
+
+
 def summarise(world: World, capture: CaptureSet, table: dict[str, np.ndarray],
               views: np.ndarray) -> dict[str, object]:  # fmt: skip
     """The figures of the module docstring from a :func:`pair_table` (``views``: the
@@ -197,6 +242,15 @@ def summarise(world: World, capture: CaptureSet, table: dict[str, np.ndarray],
     door = (rooms[:, None] != rooms[None, :]) & sight & (dist <= 8.0)
     at_view = (table["at_view"] == 1) | np.eye(n, dtype=bool)
     perfect = (sight & (used | feat_right | col_right)) | np.eye(n, dtype=bool)
+    perfect_world = _world_of(capture, views, perfect, dist < 0.5)
+    one_room = (rooms[:, None] == rooms[None, :]) & sight & (dist <= 8.0)
+    bounds = _bounds(
+        world,
+        every_pose_a_view=_world_of(capture, np.arange(n), used | np.eye(n, dtype=bool), at_view),
+        perfect_reliability_test=perfect_world,
+    )
+    for task, runs in taught_success(world, perfect_world).items():
+        bounds["perfect_reliability_test"][task]["taught_success_per_seed"] = runs
     return {
         "pairs": int(off_diag.sum()),
         "feasible_pairs": int(used.sum()),
@@ -215,13 +269,11 @@ def summarise(world: World, capture: CaptureSet, table: dict[str, np.ndarray],
                 np.median(table["col_geometric"][door & col_right])
             ) if (door & col_right).any() else None,
         },
-        **_bounds(
-            world,
-            every_pose_a_view=_world_of(
-                capture, np.arange(n), used | np.eye(n, dtype=bool), at_view
-            ),
-            perfect_reliability_test=_world_of(capture, views, perfect, dist < 0.5),
-        ),
+        "rotation": {
+            "door_links": _rotation_figures(table, truth, door),
+            "one_room": _rotation_figures(table, truth, one_room),
+        },
+        **bounds,
     }
 
 
@@ -261,6 +313,27 @@ def _report(results: dict[str, object]) -> str:
             f"{row[t]['bound']:.3f} | {row[t]['planner_success']:.3f}" for t in TASKS
         )
         lines.append(f"| {name} | {cells} |")
+    taught = results["perfect_reliability_test"]
+    lines += [
+        "",
+        "teaching on the perfect reliability test's areas (epsilon-rejection, the paper's "
+        "parameters; success per seed): "
+        + "; ".join(
+            f"{t} " + ", ".join(f"{x:.3f}" for x in taught[t]["taught_success_per_seed"])
+            for t in TASKS
+        ),
+        "",
+        "| rotation, pairs in line of sight within 8 m | pairs | features' rotation right | "
+        "columns' rotation right | features' direction right where their rotation is |",
+        "| --- | --- | --- | --- | --- |",
+    ]
+    for name, row in results["rotation"].items():
+        given = row["features_direction_right_where_rotation_right"]
+        lines.append(
+            f"| {name.replace('_', ' ')} | {row['pairs']} | {row['features_rotation_right']:.3f} "
+            f"| {row['columns_rotation_right']:.3f} | "
+            f"{'-' if given is None else f'{given:.3f}'} |"
+        )
     return "\n".join(lines) + "\n"
 
 

@@ -46,6 +46,7 @@ PoseLike = Pose | np.ndarray | tuple[float, float, float]
 __all__ = [
     "CAMERA_SHAPE",
     "PANORAMA_SHAPE",
+    "PANORAMA_VFOV_DEG",
     "Lighting",
     "render_camera",
     "render_panorama",
@@ -58,6 +59,10 @@ CAMERA_SHAPE: tuple[int, int, int] = (100, 100, 3)
 PANORAMA_SHAPE: tuple[int, int] = (120, 720)
 """Panorama: (rows, cols) uint8 grey; column j looks ``j * 360 / cols`` degrees CCW of the
 heading (column 0 along the heading)."""
+PANORAMA_VFOV_DEG = 60.0
+"""The panorama's vertical field of view, degrees, centred on the horizon: the floor's edge
+is in view beyond ``camera_height / tan(30 deg)`` (1.73 m at the default 1 m). The pose
+difference (:mod:`core.views.panorama`) reads its focal length from this."""
 
 MAX_RANGE_M = 60.0
 """Rays farther than this see no wall (only floor and ceiling)."""
@@ -164,9 +169,9 @@ def render_panorama(
     pose: PoseLike,
     lighting: Lighting,
     *,
-    width: int = 720,
-    height: int = 120,
-    vfov_deg: float = 60.0,
+    width: int = PANORAMA_SHAPE[1],
+    height: int = PANORAMA_SHAPE[0],
+    vfov_deg: float = PANORAMA_VFOV_DEG,
     camera_height: float = 1.0,
     rng: np.random.Generator | None = None,
 ) -> np.ndarray:

@@ -9,11 +9,13 @@ from __future__ import annotations
 
 import numpy as np
 
+from core.sim.camera import PANORAMA_SHAPE, PANORAMA_VFOV_DEG
+
 __all__ = ["COLUMN_COS", "COLUMN_RAD", "COLUMN_SIN", "FOCAL_PX", "HEIGHT", "WIDTH"]
 
-WIDTH, HEIGHT = 720, 120
-FOCAL_PX = 0.5 * HEIGHT / np.tan(np.radians(60.0) / 2.0)
-"""Vertical focal length of the panorama (60 degree vertical field of view), pixels."""
+HEIGHT, WIDTH = PANORAMA_SHAPE
+FOCAL_PX = 0.5 * HEIGHT / np.tan(np.radians(PANORAMA_VFOV_DEG) / 2.0)
+"""Vertical focal length of the panorama, pixels (103.9 at the 60 degree field of view)."""
 COLUMN_RAD = 2.0 * np.pi / WIDTH
 """Bearing step of one column, radians."""
 COLUMN_COS = np.cos(np.arange(WIDTH) * COLUMN_RAD)
