@@ -46,14 +46,18 @@ from core.views.capture import CaptureSet, capture_grid
 from core.views.columns import column_pose_difference
 from core.views.posediff import (
     ESTIMATOR_VERSION,
-    PoseDiff,
     extract_features,
     match_features,
     pose_from_matches,
     with_column_estimate,
 )
 from core.views.teacher import EmulatedTeacher
-from core.views.training import ViewWorld, build_view_world, destination_mask, train_task
+from core.views.training import (
+    ViewWorld,
+    destination_mask,
+    train_task,
+    view_world_from_masks,
+)
 from core.world import load_world
 from core.world.model import World
 
@@ -156,16 +160,6 @@ def _off(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     return np.abs(wrap_angle(a - b))
 
 
-def _world_of(capture: CaptureSet, views: np.ndarray, feasible: np.ndarray,
-              at_view: np.ndarray) -> ViewWorld:  # fmt: skip
-    def estimate(s: int, k: int) -> PoseDiff:
-        v = int(views[k])
-        ok, at = bool(feasible[s, v]), bool(at_view[s, v])
-        return PoseDiff(0.0, float("nan"), 0, 0, 0.0, 0.0, at and ok, ok)
-
-    return build_view_world(capture, views, estimate)
-
-
 def _bounds(world: World, **worlds: ViewWorld) -> dict[str, dict[str, dict[str, float]]]:
     """Per view world, per task: the bound and the planner's success (the teaching report's
     :func:`~core.experiments.teach_areas.area_report`)."""
@@ -189,19 +183,30 @@ def taught_success(world: World, view_world: ViewWorld, seeds: int = TAUGHT_SEED
     }
 
 
-def _rotation_figures(table: dict[str, np.ndarray], truth: dict[str, np.ndarray],
-                      pairs: np.ndarray) -> dict[str, float | int]:  # fmt: skip
+def _right_parts(table: dict[str, np.ndarray], truth: dict[str, np.ndarray]
+                 ) -> dict[str, np.ndarray]:  # fmt: skip
+    """(N, N) bool per part of the features' and the columns' estimates: within
+    :data:`RIGHT_DIRECTION_DEG` of the true direction, or :data:`RIGHT_ROTATION_DEG` of the
+    true rotation."""
+    col_dir = np.arctan2(table["col_y"], table["col_x"])
+    return {
+        "feat_direction": _off(table["feat_direction"], truth["direction"])
+        < np.radians(RIGHT_DIRECTION_DEG),
+        "feat_rotation": _off(table["feat_rotation"], truth["rotation"])
+        < np.radians(RIGHT_ROTATION_DEG),
+        "col_direction": _off(col_dir, truth["direction"]) < np.radians(RIGHT_DIRECTION_DEG),
+        "col_rotation": _off(table["col_rotation"], truth["rotation"])
+        < np.radians(RIGHT_ROTATION_DEG),
+    }
+
+
+def _rotation_figures(right: dict[str, np.ndarray], pairs: np.ndarray
+                      ) -> dict[str, float | int | None]:  # fmt: skip
     """Over the (N, N) bool ``pairs``: how often the features' and the columns' rotation is
-    right, and how often the features' direction is right where their rotation is."""
-    feat_rot = _off(table["feat_rotation"], truth["rotation"])[pairs] < np.radians(
-        RIGHT_ROTATION_DEG
-    )
-    col_rot = _off(table["col_rotation"], truth["rotation"])[pairs] < np.radians(
-        RIGHT_ROTATION_DEG
-    )
-    feat_dir = _off(table["feat_direction"], truth["direction"])[pairs] < np.radians(
-        RIGHT_DIRECTION_DEG
-    )
+    right, and how often the features' direction is right where their rotation is
+    (``right``: :func:`_right_parts`)."""
+    feat_rot, col_rot = right["feat_rotation"][pairs], right["col_rotation"][pairs]
+    feat_dir = right["feat_direction"][pairs]
     return {
         "pairs": int(pairs.sum()),
         "features_rotation_right": float(feat_rot.mean()) if pairs.any() else 0.0,
@@ -222,12 +227,9 @@ def summarise(world: World, capture: CaptureSet, table: dict[str, np.ndarray],
     sight, dist = truth["sight"] & off_diag, truth["dist"]
     used = (table["feasible"] == 1) & off_diag
     alone = (table["feat_feasible"] == 1) & off_diag
-    col_dir = np.arctan2(table["col_y"], table["col_x"])
-    feat_right = (_off(table["feat_direction"], truth["direction"])
-                  < np.radians(RIGHT_DIRECTION_DEG)) & (
-        _off(table["feat_rotation"], truth["rotation"]) < np.radians(RIGHT_ROTATION_DEG))
-    col_right = (_off(col_dir, truth["direction"]) < np.radians(RIGHT_DIRECTION_DEG)) & (
-        _off(table["col_rotation"], truth["rotation"]) < np.radians(RIGHT_ROTATION_DEG))
+    right = _right_parts(table, truth)
+    feat_right = right["feat_direction"] & right["feat_rotation"]
+    col_right = right["col_direction"] & right["col_rotation"]
     recall = {}
     for lo, hi in zip(DISTANCE_BINS_M[:-1], DISTANCE_BINS_M[1:], strict=True):
         band = sight & (dist > lo) & (dist <= hi)
@@ -242,11 +244,15 @@ def summarise(world: World, capture: CaptureSet, table: dict[str, np.ndarray],
     door = (rooms[:, None] != rooms[None, :]) & sight & (dist <= 8.0)
     at_view = (table["at_view"] == 1) | np.eye(n, dtype=bool)
     perfect = (sight & (used | feat_right | col_right)) | np.eye(n, dtype=bool)
-    perfect_world = _world_of(capture, views, perfect, dist < 0.5)
+    perfect_world = view_world_from_masks(
+        capture, views, perfect[:, views], (dist < 0.5)[:, views]
+    )
     one_room = (rooms[:, None] == rooms[None, :]) & sight & (dist <= 8.0)
     bounds = _bounds(
         world,
-        every_pose_a_view=_world_of(capture, np.arange(n), used | np.eye(n, dtype=bool), at_view),
+        every_pose_a_view=view_world_from_masks(
+            capture, np.arange(n), used | np.eye(n, dtype=bool), at_view
+        ),
         perfect_reliability_test=perfect_world,
     )
     for task, runs in taught_success(world, perfect_world).items():
@@ -270,8 +276,8 @@ def summarise(world: World, capture: CaptureSet, table: dict[str, np.ndarray],
             ) if (door & col_right).any() else None,
         },
         "rotation": {
-            "door_links": _rotation_figures(table, truth, door),
-            "one_room": _rotation_figures(table, truth, one_room),
+            "door_links": _rotation_figures(right, door),
+            "one_room": _rotation_figures(right, one_room),
         },
         **bounds,
     }

@@ -36,6 +36,7 @@ __all__ = [
     "reachable",
     "target_candidates",
     "train_task",
+    "view_world_from_masks",
 ]
 
 POLICIES: dict[str, Callable[..., int]] = {
@@ -86,7 +87,6 @@ def build_view_world(
         move: ``"paper"`` or ``"estimated"`` (see the module docstring).
     """
     n, n_views = len(capture), len(views)
-    xy, theta = capture.poses[:, :2], capture.poses[:, 2]
     mask = np.zeros((n, n_views), dtype=bool)
     at = np.zeros((n, n_views), dtype=bool)
     direction = np.full((n, n_views), np.nan)
@@ -96,8 +96,33 @@ def build_view_world(
             mask[s, v] = d.feasible
             at[s, v] = d.feasible and d.at_view
             direction[s, v] = d.direction
+    return view_world_from_masks(capture, views, mask, at, move=move, direction=direction)
+
+
+def view_world_from_masks(
+    capture: CaptureSet,
+    views: np.ndarray,
+    feasible: np.ndarray,
+    at_view: np.ndarray,
+    *,
+    move: str = "paper",
+    direction: np.ndarray | None = None,
+) -> ViewWorld:
+    """The view world of given areas: :func:`build_view_world` once its estimates are read.
+
+    Args:
+        capture: the capture grid.
+        views: (V,) capture indices of the stored views.
+        feasible: (N, V) bool feasibility; at_view: (N, V) bool, kept where feasible.
+        move: ``"paper"`` or ``"estimated"`` (which needs ``direction``).
+        direction: (N, V) estimated bearings of the views (radians, robot frame).
+    """
+    mask = np.asarray(feasible, dtype=bool)
+    at = np.asarray(at_view, dtype=bool) & mask
+    n = len(capture)
+    xy, theta = capture.poses[:, :2], capture.poses[:, 2]
     nb = capture.neighbors
-    table = np.empty((n, n_views), dtype=np.int64)
+    table = np.empty(mask.shape, dtype=np.int64)
     for s in range(n):
         cand = nb[s][nb[s] >= 0]
         if len(cand) == 0:
@@ -107,7 +132,7 @@ def build_view_world(
             target = xy[views]  # (V, 2)
             dist = np.linalg.norm(xy[cand][:, None] - target[None], axis=2)  # (C, V)
             table[s] = cand[np.argmin(dist, axis=0)]
-        elif move == "estimated":
+        elif move == "estimated" and direction is not None:
             world_dir = theta[s] + direction[s]  # (V,)
             step = xy[cand] - xy[s][None]
             step /= np.linalg.norm(step, axis=1, keepdims=True)
@@ -116,10 +141,12 @@ def build_view_world(
             best = cand[np.argmax(align, axis=0)]
             ok = np.isfinite(world_dir) & (align.max(axis=0) > 0.0)
             table[s] = np.where(ok, best, s)
+        elif move == "estimated":
+            raise ValueError("move='estimated' needs the estimated directions")
         else:
             raise ValueError(f"move must be 'paper' or 'estimated', got {move!r}")
-    feasible = tuple(np.flatnonzero(row) for row in mask)
-    return ViewWorld(capture, np.asarray(views, dtype=np.int64), feasible, mask, table, at)
+    feasible_sets = tuple(np.flatnonzero(row) for row in mask)
+    return ViewWorld(capture, np.asarray(views, dtype=np.int64), feasible_sets, mask, table, at)
 
 
 @dataclass
