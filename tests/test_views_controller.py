@@ -53,9 +53,11 @@ def test_greedy_success_line():
     dest = np.zeros(7, dtype=bool)
     dest[6] = True
     assert greedy_success(world, np.array([0.0, 1.0, 2.0]), dest) == 1.0
-    # values falling towards the goal send every robot away from it: the rate measures the
-    # values, not a search by the controller
-    assert np.isclose(greedy_success(world, np.array([2.0, 1.0, 0.0]), dest), 1 / 7)
+    # values falling towards the goal send every robot away from it: without memory the
+    # rate measures the values, not a search by the controller (with memory, see
+    # tests/test_views_memory.py)
+    falling = np.array([2.0, 1.0, 0.0])
+    assert np.isclose(greedy_success(world, falling, dest, memory=False), 1 / 7)
     # with no feasible view anywhere the robots stay put: only the goal pose succeeds
     blind = ViewWorld(
         world.capture,

@@ -237,3 +237,67 @@ def test_peaks_and_median_helpers_match_their_plain_forms():
         assert _peaks(values, count, guard) == peaks_reference(values, count, guard)
         x = rng.normal(size=int(rng.integers(1, 40)))
         assert _median(x) == float(np.median(x))
+
+
+def _infeasible_features(rotation: float, direction: float, inliers: int):
+    from core.views.posediff import PoseDiff
+
+    return PoseDiff(rotation, direction, 40, inliers, 0.2, 0.3, False, False)
+
+
+def _column_guess(rotation: float, direction: float, geometric: int, agreeing: int = 20):
+    from core.views.columns import ColumnEstimate
+
+    t = 3.0 * np.array([np.cos(direction), np.sin(direction)])
+    return ColumnEstimate(rotation, t, geometric, agreeing)
+
+
+def test_agreeing_features_and_columns_make_a_pair_feasible(monkeypatch):
+    from core.views import posediff as pd
+
+    view = cur = pd.extract_features(np.full((120, 720), 128, np.uint8))
+    est = _infeasible_features(0.10, 1.00, inliers=10)
+    col = _column_guess(0.12, 1.05, geometric=80)
+    assert not col.feasible  # neither test alone accepts the pair
+    got = pd.with_column_estimate(view, cur, est, col)
+    assert got.feasible and not got.at_view
+    assert got.rotation == pytest.approx(0.12) and got.direction == pytest.approx(1.05)
+    assert got.distance == pytest.approx(3.0) and got.inliers == 20
+    # they must agree, each with its least support
+    for other_est, other_col in (
+        (_infeasible_features(0.12 + np.radians(7), 1.00, 10), col),  # rotations 7 deg apart
+        (_infeasible_features(0.10, 1.05 + np.radians(21), 10), col),  # directions 21 apart
+        (_infeasible_features(0.10, 1.00, 5), col),  # 5 inliers
+        (est, _column_guess(0.12, 1.05, geometric=59)),  # 59 geometric columns
+        (_infeasible_features(0.10, float("nan"), 10), col),  # no direction
+    ):
+        assert not pd.estimates_agree(other_est, other_col)
+        assert not pd.with_column_estimate(view, cur, other_est, other_col).feasible
+    # rotations wrap: -179 and +179 degrees agree
+    assert pd.estimates_agree(
+        _infeasible_features(np.radians(-179), 1.0, 10), _column_guess(np.radians(179), 1.0, 80)
+    )
+    monkeypatch.setattr(pd, "CONSENSUS", False)
+    assert not pd.with_column_estimate(view, cur, est, col).feasible
+
+
+def test_consensus_links_the_corridor_to_door_a(world, monkeypatch):
+    """From the corridor pose beside door A (12, 4) to the doorway view (11, 5), 1.4 m away:
+    the features and the columns each reject most headings; their agreement accepts some,
+    and every accepted estimate points within 20 degrees of the doorway."""
+    from core.views import posediff as pd
+
+    rng = np.random.default_rng(1)
+    pairs = []
+    for _ in range(8):
+        tv, tc = rng.uniform(-np.pi, np.pi, 2)
+        view, cur = _feat(world, (11.0, 5.0, tv)), _feat(world, (12.0, 4.0, tc))
+        pairs.append((view, cur, np.arctan2(1.0, -1.0) - tc))
+    with_consensus = [pd.pose_difference(v, c) for v, c, _ in pairs]
+    monkeypatch.setattr(pd, "CONSENSUS", False)
+    without = [pd.pose_difference(v, c) for v, c, _ in pairs]
+    n_with = sum(d.feasible for d in with_consensus)
+    assert n_with >= 3 and n_with > sum(d.feasible for d in without)
+    for d, (_, _, truth) in zip(with_consensus, pairs, strict=True):
+        if d.feasible:
+            assert np.degrees(abs(_wrap(d.direction - truth))) < 20.0

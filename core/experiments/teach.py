@@ -25,7 +25,14 @@ import numpy as np
 from core.experiments.teach_areas import area_report, area_variants
 from core.geometry import line_of_sight
 from core.views.cache import MemoryPoseDiffCache, PoseDiffCache, fill_cache
-from core.views.capture import CaptureSet, capture_grid, choose_stored_views, doorway_poses
+from core.views.capture import (
+    CaptureSet,
+    capture_grid,
+    choose_stored_views,
+    doorway_poses,
+    junction_poses,
+    travel_distances,
+)
 from core.views.posediff import ESTIMATOR_VERSION, extract_features, pose_difference
 from core.views.td import TDParams
 from core.views.teacher import EmulatedTeacher
@@ -38,6 +45,12 @@ TASKS: tuple[str, ...] = ("A", "B", "Lab")
 PoseCacheFactory = Callable[[str, object, str], PoseDiffCache]
 """``(database URL, world, cache key)`` -> a pose-difference cache with ``flush()``."""
 N_VIEWS = 43
+"""Stored views by default, as in the paper."""
+CORRIDOR_WEIGHT = 3.0
+"""Factor on a corridor pose's distance when the views are spread: corridors get about three
+times as many views per metre as rooms. Along a corridor the pose difference is judged
+feasible less far than in a room (its walls are too near to range, its far end shows little
+parallax): on the built-in map, half the corridor pairs 3-5 m apart are feasible."""
 
 
 def _log(msg: str) -> None:
@@ -45,18 +58,34 @@ def _log(msg: str) -> None:
 
 
 def experiment_views(
-    map_path: str | None, seed: int, *, doorway_views: bool = True
+    map_path: str | None, seed: int, *, doorway_views: bool = True, n_views: int = N_VIEWS
 ) -> tuple[World, CaptureSet, np.ndarray]:
     """The experiment's world (``map_path`` or the built-in map), its capture grid (headings
-    from ``[seed, 0]``) and its :data:`N_VIEWS` stored views (doorways first, the rest by
-    farthest-point sampling from ``[seed, 1]``)."""
+    from ``[seed, 0]``) and its ``n_views`` stored views.
+
+    With ``doorway_views`` a view is stored in every open doorway and at every corridor
+    junction first (where a person walking the robot around would store one: the places
+    where the way branches); the rest are spread by farthest-point sampling over the travel
+    distance on the capture grid, a corridor pose's distance counting
+    :data:`CORRIDOR_WEIGHT` times. Without, all are spread over straight-line distance from
+    a first view drawn from ``[seed, 1]``.
+    """
     world = load_world(map_path) if map_path else load_world()
     capture = capture_grid(world, np.random.default_rng([seed, 0]))
+    xy = capture.poses[:, :2]
+    rng = np.random.default_rng([seed, 1])
+    if not doorway_views:
+        return world, capture, choose_stored_views(xy, n_views, rng)
+    corridors = {r.name for r in world.rooms if r.kind == "corridor"}
+    include = [*doorway_poses(world, xy), *junction_poses(capture, corridors)]
+    weights = np.where([r in corridors for r in capture.rooms], CORRIDOR_WEIGHT, 1.0)
     views = choose_stored_views(
-        capture.poses[:, :2],
-        N_VIEWS,
-        np.random.default_rng([seed, 1]),
-        include=doorway_poses(world, capture.poses[:, :2]) if doorway_views else None,
+        xy,
+        n_views,
+        rng,
+        include=include,
+        distances=travel_distances(xy, capture.neighbors),
+        weights=weights,
     )
     return world, capture, views
 
@@ -241,7 +270,21 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         "--doorway-views",
         action=argparse.BooleanOptionalAction,
         default=True,
-        help="store a view in every open doorway (the rest by farthest-point sampling)",
+        help="store a view in every open doorway and corridor junction, the rest spread "
+        "by travel distance with corridors denser (without: by straight-line distance)",
+    )
+    ap.add_argument(
+        "--views",
+        type=int,
+        default=N_VIEWS,
+        help=f"stored views (default {N_VIEWS}, as in the paper)",
+    )
+    ap.add_argument(
+        "--memory",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="the controller remembers each trip's reached and abandoned views "
+        "(core.views.memory; without: the paper's memoryless controller)",
     )
     ap.add_argument(
         "--db",
@@ -256,7 +299,12 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    world, capture, views = experiment_views(args.map, args.seed, doorway_views=args.doorway_views)
+    try:
+        world, capture, views = experiment_views(
+            args.map, args.seed, doorway_views=args.doorway_views, n_views=args.views
+        )
+    except ValueError as err:  # --views out of range, or fewer than the doorways and junctions
+        raise SystemExit(f"--views {args.views}: {err}") from None
     _log(
         f"{len(capture)} capture poses, {len(views)} stored views "
         f"({time.perf_counter() - t0:.1f} s)"
@@ -298,6 +346,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     areas = area_report(
         area_variants(image_world, ideal_world, views_in_sight(world, capture, views)),
         {t: destination_mask(vw, EmulatedTeacher(world, t)) for t in TASKS},
+        memory=args.memory,
     )
     params = TDParams(epochs=10) if args.quick else TDParams()
     seeds = 2 if args.quick else args.seeds
@@ -310,6 +359,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         "areas": args.areas,
         "oracle_radius_m": args.oracle_radius if args.areas == "oracle" else None,
         "doorway_views": bool(args.doorway_views),
+        "memory": bool(args.memory),
         "params": params.__dict__,
         "n_views": len(views),
         "n_capture": len(capture),
@@ -327,7 +377,12 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         for pol in policies:
             runs = [
                 train_task(
-                    vw, teacher, np.random.default_rng([args.seed, 7, s]), policy=pol, params=params
+                    vw,
+                    teacher,
+                    np.random.default_rng([args.seed, 7, s]),
+                    policy=pol,
+                    params=params,
+                    memory=args.memory,
                 )
                 for s in range(seeds)
             ]
@@ -350,7 +405,9 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
                 final_values[task] = runs[0].values.copy()
             _log(f"{task} {pol}: success {succ[:, -1].mean():.3f}, epochs_to_90 {e90}")
         untrained = init_values(1, len(views), np.random.default_rng([args.seed, 9]))[0]
-        entry["untrained_success"] = greedy_success(vw, untrained, destination_mask(vw, teacher))
+        entry["untrained_success"] = greedy_success(
+            vw, untrained, destination_mask(vw, teacher), memory=args.memory
+        )
         allowed = areas["ideal" if args.areas == "oracle" else "images"]["tasks"][task]
         entry["reachable"], entry["planner_success"] = allowed["bound"], allowed["planner_success"]
         entry["success_rate"] = entry["policies"][policies[0]]["success_rate"]
@@ -365,7 +422,8 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         "# Teaching experiment",
         "",
         f"map {world.name}, {len(capture)} capture poses, {len(views)} stored views, "
-        f"{seeds} seeds, move={args.move}, areas={args.areas}"
+        f"{seeds} seeds, move={args.move}, areas={args.areas}, "
+        f"memory={'on' if args.memory else 'off'}"
         + (f" (line of sight within {args.oracle_radius:g} m)" if args.areas == "oracle" else ""),
         "",
         f"pose difference: {json.dumps(quality)}",

@@ -73,7 +73,7 @@ def area_variants(
 
 
 def area_report(
-    variants: dict[str, ViewWorld], destinations: dict[str, np.ndarray]
+    variants: dict[str, ViewWorld], destinations: dict[str, np.ndarray], *, memory: bool = True
 ) -> dict[str, dict[str, object]]:
     """Per variant: feasible views per pose and, per task, the bound and the planner's
     success.
@@ -81,13 +81,17 @@ def area_report(
     Args:
         variants: from :func:`area_variants`.
         destinations: task -> (N,) bool poses inside its destination.
+        memory: whether the planner's controller remembers its trip
+            (:func:`~core.views.training.greedy_success`).
     """
     out: dict[str, dict[str, object]] = {}
     for name, world in variants.items():
         tasks = {
             task: {
                 "bound": float(reachable(world, dest).mean()),
-                "planner_success": greedy_success(world, planner_values(world, dest), dest),
+                "planner_success": greedy_success(
+                    world, planner_values(world, dest), dest, memory=memory
+                ),
             }
             for task, dest in destinations.items()
         }

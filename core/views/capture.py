@@ -27,7 +27,9 @@ __all__ = [
     "capture_grid",
     "choose_stored_views",
     "doorway_poses",
+    "junction_poses",
     "lattice_neighbors",
+    "travel_distances",
 ]
 
 NEIGHBOR_RADIUS_M = 1.5
@@ -126,12 +128,16 @@ def choose_stored_views(
     n_views: int,
     rng: np.random.Generator,
     include: np.ndarray | list[int] | None = None,
+    *,
+    distances: np.ndarray | None = None,
+    weights: np.ndarray | None = None,
 ) -> np.ndarray:
     """Spread ``n_views`` stored views over the capture positions by farthest-point sampling.
 
     The views in ``include`` come first (a person walking the robot around stores a view in
     every doorway); without them the first view is drawn at random. Each next one is the
-    capture position farthest from all chosen so far (ties broken by the lowest index).
+    capture position farthest from all chosen so far (ties broken by the lowest index),
+    its distance multiplied by its weight.
 
     Args:
         xy: (N, 2) capture positions, metres (used only to spread the views, as a person
@@ -139,6 +145,10 @@ def choose_stored_views(
         n_views: how many to choose (at most N).
         rng: draws the first view when ``include`` is empty.
         include: capture indices that are always stored views.
+        distances: (N, N) metres between the positions (:func:`travel_distances`); None:
+            straight lines.
+        weights: (N,) positive factors on each position's distance (more views where it is
+            larger); None: all 1.
 
     Returns:
         (n_views,) int64 capture indices, in the order chosen.
@@ -147,17 +157,67 @@ def choose_stored_views(
     n = len(xy)
     if not 0 < n_views <= n:
         raise ValueError(f"n_views must be in 1..{n}, got {n_views}")
+    if distances is None:
+        distances = np.linalg.norm(xy[None] - xy[:, None], axis=2)
+    elif distances.shape != (n, n):
+        raise ValueError(f"distances must be ({n}, {n}), got {distances.shape}")
+    w = np.ones(n) if weights is None else np.asarray(weights, dtype=np.float64)
+    if w.shape != (n,) or not np.all(w > 0):
+        raise ValueError(f"weights must be {n} positive factors")
     chosen = list(dict.fromkeys(int(i) for i in (include if include is not None else [])))
     if len(chosen) > n_views:
         raise ValueError(f"{len(chosen)} included views exceed n_views={n_views}")
     if not chosen:
         chosen = [int(rng.integers(n))]
-    dist = np.min(np.linalg.norm(xy[None] - xy[chosen][:, None], axis=2), axis=0)
+    dist = np.min(distances[chosen], axis=0) * w
     while len(chosen) < n_views:
         nxt = int(np.argmax(dist))
         chosen.append(nxt)
-        dist = np.minimum(dist, np.linalg.norm(xy - xy[nxt][None], axis=1))
+        dist = np.minimum(dist, distances[nxt] * w)
     return np.array(chosen, dtype=np.int64)
+
+
+def travel_distances(xy: np.ndarray, neighbors: np.ndarray) -> np.ndarray:
+    """(N, N) float64 shortest path lengths (metres) over the lattice's neighbour links
+    (``inf`` between positions no path joins).
+
+    Args:
+        xy: (N, 2) positions, metres.
+        neighbors: (N, K) neighbour indices, -1 padded (:func:`lattice_neighbors`).
+    """
+    from scipy.sparse import csr_matrix
+    from scipy.sparse.csgraph import shortest_path
+
+    xy = np.asarray(xy, dtype=np.float64)
+    n = len(xy)
+    src, dst = np.nonzero(neighbors >= 0)
+    nbr = neighbors[src, dst]
+    length = np.linalg.norm(xy[src] - xy[nbr], axis=1)
+    graph = csr_matrix((length, (src, nbr)), shape=(n, n))
+    return shortest_path(graph, directed=False)
+
+
+def junction_poses(capture: CaptureSet, corridors: set[str]) -> np.ndarray:
+    """Capture indices of the corridor poses where corridors meet or turn: a neighbour 1 m
+    away in a corridor both along x and along y (a pose inside a straight corridor has them
+    along one axis only).
+
+    Args:
+        capture: the capture grid.
+        corridors: the names of the corridors (rooms of kind ``"corridor"``).
+    """
+    xy = capture.poses[:, :2]
+    out = []
+    for s, row in enumerate(capture.neighbors):
+        if capture.rooms[s] not in corridors:
+            continue
+        steps = [xy[c] - xy[s] for c in row[row >= 0] if capture.rooms[c] in corridors]
+        steps = [d for d in steps if np.linalg.norm(d) < 1.0 + 1e-6]
+        along_x = any(abs(d[1]) < 1e-6 for d in steps)
+        along_y = any(abs(d[0]) < 1e-6 for d in steps)
+        if along_x and along_y:
+            out.append(s)
+    return np.array(out, dtype=np.int64)
 
 
 def doorway_poses(world: World, xy: np.ndarray) -> np.ndarray:

@@ -22,6 +22,13 @@ only calibration used):
    reject is feasible still when the column-profile check of :mod:`core.views.columns`
    (wall appearance at known ranges, no features) verifies a pose for it
    (:data:`COLUMN_CHECK`); its rotation, direction and distance are then the check's.
+   When both reject a pair, it is feasible still where their two best hypotheses *agree*
+   (:data:`CONSENSUS`): the same rotation within :data:`CONSENSUS_ROTATION_DEG` and the same
+   direction within :data:`CONSENSUS_DIRECTION_DEG`, from at least
+   :data:`CONSENSUS_MIN_INLIERS` feature inliers and :data:`CONSENSUS_MIN_GEOMETRIC`
+   geometric columns. The two methods fail in different ways (features alias repeated
+   texture, columns alias repeated room shapes), so their agreement is evidence neither
+   gives alone: across a doorway or along a corridor, where each has too little support.
 4. **Distance, from dense column ranges.** The floor is flat and every wall, door or can
    stands on it, so in each column the *floor edge* (the first pixel above the image bottom
    that is not its row's floor grey) lies ``v = f c / rho`` pixels below the horizon:
@@ -63,6 +70,7 @@ import cv2
 import numpy as np
 from scipy.ndimage import uniform_filter1d
 
+from core.geometry import wrap_angle
 from core.views.columns import (
     ColumnEstimate,
     ColumnFeatures,
@@ -75,6 +83,7 @@ from core.views.panorama import COLUMN_RAD, HEIGHT, WIDTH
 
 __all__ = [
     "ESTIMATOR_VERSION",
+    "CONSENSUS",
     "INLIER_DEG",
     "MIN_INLIERS",
     "MIN_INLIER_FRACTION",
@@ -87,6 +96,7 @@ __all__ = [
     "extract_features",
     "match_features",
     "estimate_rotation",
+    "estimates_agree",
     "view_similarity",
     "pose_difference",
     "pose_from_matches",
@@ -120,10 +130,18 @@ distance is estimated but the feature test alone decides."""
 COLUMN_CHECK = True
 """Whether, by default, a pair the features reject may still be made feasible by the
 column-profile check (:mod:`core.views.columns`)."""
-ESTIMATOR_VERSION = "4"
+CONSENSUS = True
+"""Whether, by default, a pair both tests reject is feasible where the features' and the
+columns' best hypotheses agree (see the module docstring, 3)."""
+CONSENSUS_ROTATION_DEG = 6.0
+CONSENSUS_DIRECTION_DEG = 20.0
+CONSENSUS_MIN_INLIERS = 6
+CONSENSUS_MIN_GEOMETRIC = 60
+ESTIMATOR_VERSION = "5"
 """Names what :func:`pose_difference` computes, for caches of its estimates: change it
 with anything that changes an estimate (3: features, floor outline and column check; 4: the
-floor grey of a row voted by the columns still showing floor)."""
+floor grey of a row voted by the columns still showing floor; 5: the features' and the
+columns' agreement makes a pair feasible)."""
 AT_VIEW_DISTANCE = 0.5
 """Estimated distance (camera heights) below which the robot is at the view."""
 
@@ -591,7 +609,8 @@ def pose_from_matches(
 
 def _with_columns(view: PanoramaFeatures, current: PanoramaFeatures, est: PoseDiff) -> PoseDiff:
     """``est`` if it is feasible; otherwise the column-profile estimate
-    (:mod:`core.views.columns`) where that one is feasible (:func:`with_column_estimate`)."""
+    (:mod:`core.views.columns`) where that one is feasible or agrees with ``est``
+    (:func:`with_column_estimate`)."""
     if est.feasible or view.wall_columns is None or current.wall_columns is None:
         return est
     col = column_pose_difference(view.wall_columns, current.wall_columns)
@@ -602,11 +621,14 @@ def with_column_estimate(
     view: PanoramaFeatures, current: PanoramaFeatures, est: PoseDiff, col: ColumnEstimate | None
 ) -> PoseDiff:
     """The features' estimate ``est`` completed by the column check's ``col`` (computed by
-    the caller): ``est`` if it is feasible or ``col`` is not; otherwise ``col``'s rotation,
-    direction and distance, with its agreeing columns as ``inliers`` and agreeing over
-    geometric columns as ``fraction``. :func:`pose_difference` is this with the column
+    the caller): ``est`` if it is feasible, or if ``col`` is neither feasible nor in
+    agreement with it (:func:`estimates_agree`, with :data:`CONSENSUS`); otherwise ``col``'s
+    rotation, direction and distance, with its agreeing columns as ``inliers`` and agreeing
+    over geometric columns as ``fraction``. :func:`pose_difference` is this with the column
     check computed only where the features fail."""
-    if est.feasible or col is None or not col.feasible:
+    if est.feasible or col is None:
+        return est
+    if not col.feasible and not (CONSENSUS and estimates_agree(est, col)):
         return est
     dist = float(np.hypot(*col.translation))
     at = bool(dist < AT_VIEW_DISTANCE and view_similarity(view, current) >= AT_VIEW_SIMILARITY)
@@ -620,6 +642,23 @@ def with_column_estimate(
         at_view=at,
         feasible=True,
         distance=dist,
+    )
+
+
+def estimates_agree(est: PoseDiff, col: ColumnEstimate) -> bool:
+    """Whether the features' best hypothesis ``est`` and the column check's ``col`` name the
+    same pose difference: rotations within :data:`CONSENSUS_ROTATION_DEG`, directions within
+    :data:`CONSENSUS_DIRECTION_DEG`, each with its least support
+    (:data:`CONSENSUS_MIN_INLIERS` inliers, :data:`CONSENSUS_MIN_GEOMETRIC` geometric
+    columns). False where the features give no direction."""
+    if est.inliers < CONSENSUS_MIN_INLIERS or col.geometric < CONSENSUS_MIN_GEOMETRIC:
+        return False
+    if not np.isfinite(est.direction):
+        return False
+    col_direction = float(np.arctan2(col.translation[1], col.translation[0]))
+    return bool(
+        abs(wrap_angle(est.rotation - col.rotation)) < np.radians(CONSENSUS_ROTATION_DEG)
+        and abs(wrap_angle(est.direction - col_direction)) < np.radians(CONSENSUS_DIRECTION_DEG)
     )
 
 

@@ -6,10 +6,14 @@ into a move to a neighbouring grid pose (``move="paper"``: the neighbour nearest
 view's position, as in the paper; ``move="estimated"``: the neighbour best aligned with the
 *estimated* direction of the target, i.e. the controller driven by D alone). The target
 is chosen among the feasible views (:func:`target_candidates`) whenever the robot crosses the
-border of an area X_i or reaches its target (:func:`decision_due`), as in the paper, and the
-controller keeps no other memory, so the greedy success rate measures the learned values. The
-learner sees only the feasible views of each pose (from the pose-difference cache) and the
-teacher's signals; poses are read by the emulator and the teacher only.
+border of an area X_i or reaches its target (:func:`decision_due`), as in the paper. With
+``memory`` (the default) the controller also remembers, during one trip, the targets it has
+just abandoned and prefers other candidates for a few steps
+(:class:`core.views.memory.TripMemory`; without it the robots cycle between two poses at the
+holes of image areas). Nothing else steers the robot, so the greedy success rate measures the
+learned values. The learner sees only the feasible views of each pose (from the
+pose-difference cache) and the teacher's signals; poses are read by the emulator and the
+teacher only.
 """
 
 from __future__ import annotations
@@ -20,6 +24,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from core.views.capture import CaptureSet
+from core.views.memory import TripMemory
 from core.views.posediff import PoseDiff
 from core.views.td import TDParams, epsilon_greedy, epsilon_rejection, td_update
 from core.views.teacher import PUNISHMENT, REWARD, EmulatedTeacher
@@ -184,19 +189,27 @@ def _task_arrays(world: ViewWorld, teacher: EmulatedTeacher) -> tuple[np.ndarray
     return dest, wrong, door
 
 
-def target_candidates(world: ViewWorld, poses: np.ndarray) -> np.ndarray:
+def target_candidates(
+    world: ViewWorld, poses: np.ndarray, avoid: np.ndarray | None = None
+) -> np.ndarray:
     """(B, V) bool: the views a robot at each of ``poses`` may choose as its target.
 
     These are the feasible views -- the state's active fields -- less the ones the estimate
     says the robot stands at (a view it has reached gives no direction to move in), unless
-    those are all it has.
+    those are all it has; then less the views in ``avoid``, unless those are all that is left.
 
     Args:
         poses: (B,) capture indices (the emulator's; the learner sees only these masks).
+        avoid: (B, V) bool views not to choose while others remain
+            (:meth:`TripMemory.avoid`), or None.
     """
     feas = world.feasible_mask[poses]
     cand = feas & ~world.at_view[poses]
-    return np.where(cand.any(axis=1)[:, None], cand, feas)
+    cand = np.where(cand.any(axis=1)[:, None], cand, feas)
+    if avoid is None:
+        return cand
+    free = cand & ~avoid
+    return np.where(free.any(axis=1)[:, None], free, cand)
 
 
 def decision_due(
@@ -220,31 +233,43 @@ def decision_due(
 
 
 def greedy_success(
-    world: ViewWorld, values: np.ndarray, dest: np.ndarray, steps: int = 100
+    world: ViewWorld,
+    values: np.ndarray,
+    dest: np.ndarray,
+    steps: int = 100,
+    *,
+    memory: bool = True,
 ) -> float:
     """Fraction of all capture poses from which the greedy policy reaches ``dest`` in ``steps``.
 
     Every capture pose starts one robot (all simulated at once). Whenever a decision is
     due (:func:`decision_due`) a robot takes the highest-valued of its
-    :func:`target_candidates`; every step it moves one grid step towards its target; a
-    robot with no feasible view stays where it is. Nothing but the values steers it
-    (untrained values leave the robots outside the destination going back and forth).
+    :func:`target_candidates` (with ``memory``: less the views its :class:`TripMemory`
+    avoids); every step it moves one grid step towards its target; a robot with no feasible
+    view stays where it is. Nothing but the values steers it (untrained values leave the
+    robots outside the destination going back and forth).
 
     Args:
         values: (V,) one task's values.
         dest: (N,) bool, poses inside the destination room.
+        memory: the controller remembers its trip (see the module docstring).
     """
     pose = np.arange(len(dest))
     previous = pose.copy()
     target = np.full(len(dest), -1, dtype=np.int64)
     reached = dest.copy()
+    trip = TripMemory(len(dest), len(world.views)) if memory else None
     for _ in range(steps):
         if reached.all():
             break
-        cand = target_candidates(world, pose)
+        cand = target_candidates(world, pose, trip.avoid() if trip is not None else None)
         best = np.argmax(np.where(cand, values[None], -np.inf), axis=1)
         best = np.where(cand.any(axis=1), best, -1)
-        target = np.where(decision_due(world, pose, previous, target), best, target)
+        chosen = np.where(decision_due(world, pose, previous, target), best, target)
+        if trip is not None:
+            trip.decide(target, chosen)
+            trip.step()
+        target = chosen
         previous = pose
         moving = (target >= 0) & ~reached
         pose = np.where(moving, world.move[pose, np.maximum(target, 0)], pose)
@@ -305,6 +330,7 @@ def train_task(
     policy: str = "rejection",
     params: TDParams | None = None,
     end_at_goal: bool = False,
+    memory: bool = True,
 ) -> TaskRun:
     """Teach one task with the emulated teacher.
 
@@ -317,7 +343,9 @@ def train_task(
     ends there), so the room's own views are learned too; with ``end_at_goal`` entering
     the destination instead ends the episode (``V(s') = 0``) and restarts the robot at a
     random pose. A pose with no feasible view makes the robot step to a random neighbour
-    (no update).
+    (no update). With ``memory`` the controller remembers each trip (an epoch, or an episode
+    with ``end_at_goal``) as :func:`greedy_success`'s does, and the success after each epoch
+    is measured with the same controller.
 
     Args:
         world: the emulated problem.
@@ -326,6 +354,7 @@ def train_task(
         policy: ``"rejection"`` or ``"greedy"`` (epsilon-greedy).
         params: learning parameters (paper's defaults).
         end_at_goal: episodes end on entering the destination (see above).
+        memory: the controller remembers its trip (see the module docstring).
     """
     params = params or TDParams()
     choose = POLICIES[policy]
@@ -334,9 +363,12 @@ def train_task(
     run = TaskRun(values)
     outside = np.flatnonzero(~dest)
     nb = world.capture.neighbors
+    trip = TripMemory(1, len(world.views)) if memory else None
 
     def start() -> tuple[int, int, int]:
         s0 = int(outside[rng.integers(len(outside))])
+        if trip is not None:
+            trip.reset()
         return s0, s0, -1  # pose, previous pose, target
 
     for epoch in range(params.epochs):
@@ -344,11 +376,15 @@ def train_task(
         s, prev, target = start()
         for _ in range(params.steps):
             feas = world.feasible[s]
+            here = np.array([s])
             if len(feas):
-                here = np.array([s])
                 if decision_due(world, here, np.array([prev]), np.array([target]))[0]:
-                    cand = np.flatnonzero(target_candidates(world, here)[0])
-                    target = choose(values, cand, eps, rng)
+                    avoid = trip.avoid() if trip is not None else None
+                    cand = np.flatnonzero(target_candidates(world, here, avoid)[0])
+                    chosen = choose(values, cand, eps, rng)
+                    if trip is not None:
+                        trip.decide(np.array([target]), np.array([chosen]))
+                    target = chosen
                 s2 = int(world.move[s, target])
             else:
                 step = nb[s][nb[s] >= 0]
@@ -360,6 +396,8 @@ def train_task(
                 r = PUNISHMENT * (float(wrong[s2]) + float(door[s2] > door[s] + 1e-9))
             run.signals += int(r != 0.0)
             run.steps += 1
+            if trip is not None:
+                trip.step()
             terminal = end_at_goal and bool(dest[s2])
             if len(feas):
                 td_update(values, feas, r, world.feasible[s2], alpha, params.gamma, terminal)
@@ -367,7 +405,7 @@ def train_task(
                 s, prev, target = start()
             else:
                 s, prev = s2, s
-        run.success.append(greedy_success(world, values, dest))
+        run.success.append(greedy_success(world, values, dest, memory=memory))
     return run
 
 
