@@ -49,12 +49,12 @@ def test_the_figures_of_perfect_perception(setup) -> None:
             assert task["bound"] == 1.0, name
     # Here every pair in line of sight has a right estimate, at any distance: the areas are
     # line of sight without the teaching experiment's 8 m limit. Teaching them stays within
-    # the bound and reaches the destination from most poses with some seed (A: 0.89, 0.54,
-    # 0.54 -- the long corridor links make its values harder to learn than --areas oracle's).
+    # the bound and reaches the destination from nearly every pose on every seed (A 1.00 on
+    # all three; before the trip memory and the new layout of views, 0.89, 0.54 and 0.54).
     for name, task in res["perfect_reliability_test"].items():
         runs = task["taught_success_per_seed"]
         assert len(runs) == tp.TAUGHT_SEEDS and max(runs) <= task["bound"]
-        assert max(runs) >= 0.85, name
+        assert min(runs) >= 0.95, name
     for pairs in res["rotation"].values():
         assert pairs["pairs"] > 100 and pairs["features_rotation_right"] == 1.0
         assert pairs["features_direction_right_where_rotation_right"] == 1.0
