@@ -5,8 +5,11 @@ At every decision it takes the live panorama, finds the feasible stored views
 values, turns towards the target's estimated direction and moves a fixed step (by
 odometry). A new target is chosen only at the border of an area, as in the paper and in
 :mod:`core.views.training`: while the feasible set stays the same and the target is still
-ahead, the robot keeps homing on it with a fresh direction. While nothing is feasible it
-wanders and looks again every few steps.
+ahead, the robot keeps homing on it with a fresh direction. With ``memory`` (the default of
+:class:`server.teaching.TeachConfig`) a target it abandons for another is left out of the
+candidates for :data:`~core.views.memory.ABANDON_STEPS` decisions while others remain, as in
+the emulation (:mod:`core.views.memory`). While nothing is feasible it wanders and looks
+again every few steps.
 
 **The scan runs beside the simulation.** Verifying all 43 stored views takes about 120 ms,
 more than one step at 10 Hz, so :meth:`TeachController.act` renders the panorama on the
@@ -31,6 +34,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from core.geometry import wrap_angle
+from core.views.memory import TripMemory
 from core.views.posediff import PanoramaFeatures, PoseDiff, extract_features
 from core.views.scan import StoredViewIndex, scan
 from core.views.td import epsilon_rejection
@@ -107,6 +111,7 @@ class TeachController:
         self._steps = 0
         self._due = True
         self._pending: _PendingScan | None = None
+        self.memory = TripMemory(1, len(self.views.ids)) if self.config.memory else None
 
     @property
     def epsilon(self) -> float:
@@ -198,9 +203,18 @@ class TeachController:
             target = self.target
         elif len(heading):
             values = self.service.values_of(self.task.id)
-            target = epsilon_rejection(values, heading, epsilon, self.rng)
+            candidates = heading
+            if self.memory is not None:
+                avoid = self.memory.avoid()[0, heading]
+                candidates = heading if avoid.all() else heading[~avoid]
+            target = epsilon_rejection(values, candidates, epsilon, self.rng)
         if target is not None:
             self._bearing_goal = float(odom[2]) + found[target].direction
+            if self.memory is not None:
+                old = -1 if self.target is None else self.target
+                self.memory.decide(np.array([old]), np.array([target]))
+        if self.memory is not None:
+            self.memory.step()
         with self._lock:
             if self._acted_from is not None and self._acted_to is None:
                 self._acted_to = feasible  # the move towards the last target is over

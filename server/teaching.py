@@ -43,7 +43,7 @@ import numpy as np
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
-from core.views.capture import capture_grid, choose_stored_views, doorway_poses
+from core.views.capture import capture_grid, stored_view_layout
 from core.views.posediff import extract_features
 from core.views.scan import StoredViewIndex
 from core.views.td import td_update
@@ -90,7 +90,7 @@ class TeachConfig:
 
     n_views: int = 43  # stored views, as in the paper
     capture_seed: int = 0  # draws the capture grid's headings
-    views_seed: int = 1  # draws the first stored view when the map has no doorway
+    views_seed: int = 1  # draws the first stored view when the map has no doorway or junction
     init_seed: int = 0  # a task's first values: U(-1e-7, 1e-7) from [init_seed, task id]
     alpha: float = 0.9  # TD learning rate (kept fixed live: the teacher sets the pace)
     gamma: float = 0.9  # discount
@@ -106,6 +106,7 @@ class TeachConfig:
     turn_gain: float = 2.0  # turn rate per radian of heading error, 1/s
     max_turn: float = 1.0  # rad/s
     aligned_rad: float = 0.35  # move forward only when facing the target this well
+    memory: bool = True  # an abandoned target waits ABANDON_STEPS decisions (core.views.memory)
 
 
 @dataclass(frozen=True)
@@ -170,18 +171,18 @@ def load_or_build_views(
     """The map's stored views from the database, captured and stored first if there are none.
 
     Capturing renders a panorama at every grid pose (about a second on the built-in map);
-    the stored views are the doorway poses plus farthest-point samples (fixed seeds).
+    the stored views are those of :func:`core.views.capture.stored_view_layout` (doorways
+    and corridor junctions, the rest spread by travel distance; fixed seeds), as in the
+    teaching experiment.
     """
     with transaction(sessions) as session:
         rows = list_stored_views(session=session, map_id=map_id)
         stored = [(r.id, r.true_pose, r.panorama_grey) for r in rows]
     if not stored:
         capture = capture_grid(world, np.random.default_rng(config.capture_seed))
-        xy = capture.poses[:, :2]
         n_views = min(config.n_views, len(capture))
-        doors = doorway_poses(world, xy)[:n_views]
-        chosen = choose_stored_views(xy, n_views, np.random.default_rng(config.views_seed),
-                                     include=doors)  # fmt: skip
+        chosen = stored_view_layout(world, capture, n_views,
+                                    np.random.default_rng(config.views_seed))  # fmt: skip
         try:
             with transaction(sessions) as session:
                 rows = add_stored_views(session=session, map_id=map_id,

@@ -343,3 +343,40 @@ def test_the_controller_keeps_its_target_until_the_feasible_set_changes(
         live.call(lambda s: controller.decide(s, s.sim.odometric_pose.copy()))
         targets.append(controller.target)
     assert targets == [first] * 6
+
+
+def test_the_controller_does_not_go_back_to_a_target_it_abandoned(
+    task_client: TestClient,
+) -> None:
+    """Once the robot drops target a for another, a waits ABANDON_STEPS decisions while
+    other candidates remain (core.views.memory), as in the emulation."""
+    from core.views.memory import ABANDON_STEPS
+
+    teaching = teaching_of(task_client)
+    live = task_client.app.state.live
+    views = teaching.views()
+    task_client.post(f"/api/teach/{URL_TASK}/start")
+    live.step_once()
+    controller = teaching.controller
+    assert controller.memory is not None
+
+    def decide_afresh() -> int | None:
+        controller._feasible = np.empty(0, dtype=np.int64)  # as if a border was crossed
+        live.call(lambda s: controller.decide(s, s.sim.odometric_pose.copy()))
+        return controller.target
+
+    for k in range(len(views)):  # a stored view with three others to head for
+        pose = views.poses[k].copy()
+        live.call(lambda s, p=pose: setattr(s.sim, "true_pose", p))
+        if len(teaching.scan_live()) >= 4 and decide_afresh() is not None:
+            break
+    else:
+        pytest.fail("no stored view with four feasible views")
+    first = controller.target
+    for _ in range(30):  # epsilon-rejection at 0.99: the next choice is nearly uniform
+        if decide_afresh() != first:
+            break
+    second = controller.target
+    assert second is not None and second != first
+    assert controller.memory.cooldown[0, first] == ABANDON_STEPS - 1
+    assert decide_afresh() not in (first, None)

@@ -71,3 +71,21 @@ def test_junctions_of_the_built_in_map_are_its_corridor_corners_and_crossings():
     # the four corners, the middle corridor's two ends, and (25, 16) outside the Lab's north
     # door (whose doorway pose (25, 15) lies inside the corridor's rectangle)
     assert found == {(4, 4), (18, 4), (32, 4), (4, 16), (18, 16), (25, 16), (32, 16)}
+
+
+def test_the_layout_stores_doorways_then_junctions_then_spreads_the_rest():
+    from core.views.capture import capture_grid, doorway_poses, stored_view_layout
+
+    world = load_world()
+    cap = capture_grid(world, np.random.default_rng(0))
+    doors = doorway_poses(world, cap.poses[:, :2])
+    corridors = {r.name for r in world.rooms if r.kind == "corridor"}
+    junctions = junction_poses(cap, corridors)
+    few = stored_view_layout(world, cap, len(doors) + 1, np.random.default_rng(1))
+    assert few[: len(doors)].tolist() == doors.tolist() and few[-1] == junctions[0]
+    views = stored_view_layout(world, cap, 43, np.random.default_rng(1))
+    assert len(set(views.tolist())) == 43
+    assert set(doors.tolist()) | set(junctions.tolist()) <= set(views.tolist())
+    in_corridor = np.array([cap.rooms[v] in corridors for v in views])
+    share = np.mean([r in corridors for r in cap.rooms])  # 0.28 of the poses
+    assert in_corridor.mean() > 2 * share  # corridors count three times

@@ -29,9 +29,7 @@ from core.views.capture import (
     CaptureSet,
     capture_grid,
     choose_stored_views,
-    doorway_poses,
-    junction_poses,
-    travel_distances,
+    stored_view_layout,
 )
 from core.views.posediff import ESTIMATOR_VERSION, extract_features, pose_difference
 from core.views.td import TDParams
@@ -46,11 +44,6 @@ PoseCacheFactory = Callable[[str, object, str], PoseDiffCache]
 """``(database URL, world, cache key)`` -> a pose-difference cache with ``flush()``."""
 N_VIEWS = 43
 """Stored views by default, as in the paper."""
-CORRIDOR_WEIGHT = 3.0
-"""Factor on a corridor pose's distance when the views are spread: corridors get about three
-times as many views per metre as rooms. Along a corridor the pose difference is judged
-feasible less far than in a room (its walls are too near to range, its far end shows little
-parallax): on the built-in map, half the corridor pairs 3-5 m apart are feasible."""
 
 
 def _log(msg: str) -> None:
@@ -63,30 +56,18 @@ def experiment_views(
     """The experiment's world (``map_path`` or the built-in map), its capture grid (headings
     from ``[seed, 0]``) and its ``n_views`` stored views.
 
-    With ``doorway_views`` a view is stored in every open doorway and at every corridor
-    junction first (where a person walking the robot around would store one: the places
-    where the way branches); the rest are spread by farthest-point sampling over the travel
-    distance on the capture grid, a corridor pose's distance counting
-    :data:`CORRIDOR_WEIGHT` times. Without, all are spread over straight-line distance from
-    a first view drawn from ``[seed, 1]``.
+    With ``doorway_views``, :func:`~core.views.capture.stored_view_layout` (doorways and
+    corridor junctions first, the rest spread by travel distance, corridors denser); without,
+    farthest-point sampling over straight-line distance from a first view drawn from
+    ``[seed, 1]``.
     """
     world = load_world(map_path) if map_path else load_world()
     capture = capture_grid(world, np.random.default_rng([seed, 0]))
-    xy = capture.poses[:, :2]
     rng = np.random.default_rng([seed, 1])
-    if not doorway_views:
-        return world, capture, choose_stored_views(xy, n_views, rng)
-    corridors = {r.name for r in world.rooms if r.kind == "corridor"}
-    include = [*doorway_poses(world, xy), *junction_poses(capture, corridors)]
-    weights = np.where([r in corridors for r in capture.rooms], CORRIDOR_WEIGHT, 1.0)
-    views = choose_stored_views(
-        xy,
-        n_views,
-        rng,
-        include=include,
-        distances=travel_distances(xy, capture.neighbors),
-        weights=weights,
-    )
+    if doorway_views:
+        views = stored_view_layout(world, capture, n_views, rng)
+    else:
+        views = choose_stored_views(capture.poses[:, :2], n_views, rng)
     return world, capture, views
 
 

@@ -29,9 +29,16 @@ __all__ = [
     "doorway_poses",
     "junction_poses",
     "lattice_neighbors",
+    "stored_view_layout",
     "travel_distances",
 ]
 
+CORRIDOR_WEIGHT = 3.0
+"""Factor on a corridor pose's distance when :func:`stored_view_layout` spreads the views:
+corridors get about three times as many views per metre as rooms. Along a corridor the pose
+difference is judged feasible less far than in a room (its walls are too near to range, its
+far end shows little parallax): on the built-in map, half the corridor pairs 3-5 m apart are
+feasible."""
 NEIGHBOR_RADIUS_M = 1.5
 """Grid poses at most this far apart (with a clear line between them) are neighbours:
 the 8-neighbourhood of the 1 m lattice."""
@@ -232,3 +239,36 @@ def doorway_poses(world: World, xy: np.ndarray) -> np.ndarray:
         if d.min() <= 0.5:
             out.append(int(np.argmin(d)))
     return np.array(sorted(set(out)), dtype=np.int64)
+
+
+def stored_view_layout(
+    world: World, capture: CaptureSet, n_views: int, rng: np.random.Generator
+) -> np.ndarray:
+    """Where a person walking the robot around stores ``n_views`` views: in every open
+    doorway and at every corridor junction first (the places where the way branches; as many
+    as ``n_views`` allows, doorways first), the rest spread by farthest-point sampling over
+    the travel distance on the capture grid, a corridor pose's distance counting
+    :data:`CORRIDOR_WEIGHT` times.
+
+    Args:
+        world: the floor plan (its doors and its rooms of kind ``"corridor"``).
+        capture: its capture grid.
+        n_views: how many views (1 .. len(capture)).
+        rng: draws the first view when the map has neither doorway nor junction.
+
+    Returns:
+        (n_views,) int64 capture indices, in the order chosen.
+    """
+    xy = capture.poses[:, :2]
+    corridors = {r.name for r in world.rooms if r.kind == "corridor"}
+    include = [*doorway_poses(world, xy), *junction_poses(capture, corridors)]
+    include = list(dict.fromkeys(int(i) for i in include))[: max(n_views, 0)]
+    weights = np.where([r in corridors for r in capture.rooms], CORRIDOR_WEIGHT, 1.0)
+    return choose_stored_views(
+        xy,
+        n_views,
+        rng,
+        include=include,
+        distances=travel_distances(xy, capture.neighbors),
+        weights=weights,
+    )
