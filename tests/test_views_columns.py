@@ -76,3 +76,37 @@ def test_feasible_pairs_are_in_sight_and_point_the_right_way(world):
             wrong += (not sight) or abs(_wrap(got - truth)) > np.radians(45)
     assert near_sight >= 10 and near_found / near_sight >= 0.5
     assert feasible >= 10 and wrong / feasible <= 0.1
+
+
+@pytest.mark.parametrize(
+    ("current", "stored"),
+    [((8.0, 8.0, 1.3266), (11.0, 20.0, -0.939)), ((8.0, 8.0, 1.3266), (10.0, 20.0, 3.1228))],
+)
+def test_a_smaller_room_seen_from_a_larger_one_puts_walls_in_free_floor(world, current, stored):
+    """From room A, views in room B (no line of sight; poses of the teaching experiment's
+    capture grid): a corner of B fits A's walls well enough for the column check's counts,
+    but B's other walls then stand inside the floor A shows free, so the pair is rejected."""
+    assert not _in_sight(world, current, stored)
+    est = column_pose_difference(_columns(world, stored), _columns(world, current))
+    assert est is not None
+    assert est.agreeing >= 70 and est.geometric >= 200  # the counts alone would accept it
+    assert est.conflicting > 100 and not est.consistent and not est.feasible
+
+
+def test_true_pairs_rarely_put_walls_in_free_floor(world):
+    """Over random pairs in line of sight 1-5 m apart that the counts accept, the stored walls
+    stand in free floor in few columns."""
+    rng = np.random.default_rng(5)
+    nodes = np.asarray(world.nodes.xy, dtype=float)
+    conflicts = []
+    while len(conflicts) < 25:
+        i, j = rng.integers(len(nodes), size=2)
+        d = float(np.hypot(*(nodes[i] - nodes[j])))
+        if not 1.0 <= d <= 5.0 or not _in_sight(world, nodes[i], nodes[j]):
+            continue
+        a = (*nodes[i], rng.uniform(-np.pi, np.pi))
+        b = (*nodes[j], rng.uniform(-np.pi, np.pi))
+        est = column_pose_difference(_columns(world, b), _columns(world, a))
+        if est is not None and est.agreeing >= 70 and est.geometric >= 200:
+            conflicts.append(est.conflicting)
+    assert np.mean(np.array(conflicts) <= 30) >= 0.9

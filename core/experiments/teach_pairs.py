@@ -70,7 +70,7 @@ DISTANCE_BINS_M: tuple[float, ...] = (0.0, 1.5, 3.0, 5.0, 8.0)
 FIELDS: tuple[str, ...] = (
     "feasible", "at_view", "direction",
     "feat_feasible", "feat_rotation", "feat_direction",
-    "col_rotation", "col_x", "col_y", "col_geometric", "col_agreeing",
+    "col_rotation", "col_x", "col_y", "col_geometric", "col_agreeing", "col_conflicting",
 )  # fmt: skip
 """The (N, N) arrays of the pair table: estimate of the view at pose v seen from pose s."""
 
@@ -111,8 +111,8 @@ def _rows(poses: list[int]) -> dict[int, np.ndarray]:
             row[:, v] = (
                 used.feasible, used.at_view, used.direction,
                 alone.feasible, alone.rotation, alone.direction,
-                *((col.rotation, *col.translation, col.geometric, col.agreeing)
-                  if col is not None else (np.nan, np.nan, np.nan, 0, 0)),
+                *((col.rotation, *col.translation, col.geometric, col.agreeing,
+                   col.conflicting) if col is not None else (np.nan, np.nan, np.nan, 0, 0, 0)),
             )  # fmt: skip
         out[s] = row
     return out

@@ -22,7 +22,14 @@ Estimate (:func:`column_pose_difference`):
    too and either side is structured (``agreeing``). One Procrustes refit on the agreeing
    pairs is kept if it agrees more.
 4. **Feasible** when the best peak has at least :data:`MIN_AGREEING` agreeing and
-   :data:`MIN_GEOMETRIC` geometric columns. ``t`` is the stored view's position in the
+   :data:`MIN_GEOMETRIC` geometric columns, and at most :data:`MAX_CONFLICTING` *conflicting*
+   ones: current columns in which a mapped stored wall point lies inside the floor the
+   current panorama sees as free (nearer than its range by more than :data:`FREE_TOL` in
+   log range). A wall may hide behind a nearer one, never stand in free floor: a stored room
+   smaller than the current one (room B seen from room A), whose corner fits, puts its
+   other walls there. On the built-in map this removes 44% of the column check's pairs
+   without line of sight -- every one from room A to a view in room B -- and 3.4% of those
+   in line of sight. ``t`` is the stored view's position in the
    current frame: the direction and the distance (camera heights); ``rot`` is
    ``theta_i - theta_k``.
 
@@ -43,6 +50,7 @@ from core.views.panorama import COLUMN_COS, COLUMN_RAD, COLUMN_SIN, FOCAL_PX, HE
 __all__ = [
     "ColumnEstimate",
     "ColumnFeatures",
+    "MAX_CONFLICTING",
     "MIN_AGREEING",
     "MIN_GEOMETRIC",
     "column_features",
@@ -61,6 +69,11 @@ RANGE_TOL = 0.1
 """Largest ``|log(rho_observed / rho_predicted)|`` of a geometric fit."""
 MIN_AGREEING = 70
 MIN_GEOMETRIC = 200
+MAX_CONFLICTING = 30
+"""Most current columns in which the mapped stored walls may stand in free floor."""
+FREE_TOL = 0.25
+"""``log(rho_observed / rho_predicted)`` above which a mapped stored wall point stands in the
+current free floor (it should have hidden the floor seen beyond it)."""
 N_ROT, CELL, HALF = 120, 0.4, 32
 """Rotation bins, translation cell (camera heights) and half-width (cells) of the votes."""
 _NB = 2 * HALF + 1
@@ -161,8 +174,9 @@ def _peaks(view: ColumnFeatures, cur: ColumnFeatures) -> list[tuple[float, np.nd
 
 def _verify(
     view: ColumnFeatures, cur: ColumnFeatures, rot: float, t: np.ndarray
-) -> tuple[int, int, np.ndarray, np.ndarray]:
-    """(geometric, agreeing, stored points, current points of the agreeing pairs)."""
+) -> tuple[int, int, int, np.ndarray, np.ndarray]:
+    """(geometric, agreeing, conflicting, stored points, current points of the agreeing
+    pairs)."""
     idx = np.flatnonzero(view.known)
     p = view.xy[idx]
     c, s = np.cos(rot), np.sin(rot)
@@ -171,13 +185,15 @@ def _verify(
     col = np.rint(np.arctan2(qy, qx) / COLUMN_RAD).astype(np.int64) % WIDTH
     seen = cur.known[col]
     ratio = np.hypot(qx, qy) / np.where(seen, cur.rho[col], 1.0)
-    fits = np.flatnonzero(seen & (np.abs(np.log(np.maximum(ratio, 1e-9))) < RANGE_TOL))
+    log_ratio = np.log(np.maximum(ratio, 1e-9))
+    fits = np.flatnonzero(seen & (np.abs(log_ratio) < RANGE_TOL))
+    conflicting = len(np.unique(col[seen & (log_ratio < -FREE_TOL)]))
     cols = col[fits]
     diff = ((view.profiles[idx[fits]] - cur.profiles[cols]) ** 2).mean(axis=1)
     agree = (diff < MATCH_RMS**2) & (view.structured[idx[fits]] | cur.structured[cols])
     geometric = len(np.unique(cols))
     agreeing = len(np.unique(cols[agree]))
-    return geometric, agreeing, p[fits[agree]], cur.xy[cols[agree]]
+    return geometric, agreeing, conflicting, p[fits[agree]], cur.xy[cols[agree]]
 
 
 def _procrustes(p: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray]:
@@ -196,17 +212,28 @@ class ColumnEstimate:
     Attributes:
         rotation: theta_i - theta_k, radians in [-pi, pi).
         translation: (2,) the stored view's position in the current frame, camera heights.
-        geometric, agreeing: the verification counts (see the module docstring).
+        geometric, agreeing, conflicting: the verification counts (see the module
+            docstring).
     """
 
     rotation: float
     translation: np.ndarray
     geometric: int
     agreeing: int
+    conflicting: int = 0
+
+    @property
+    def consistent(self) -> bool:
+        """No more than :data:`MAX_CONFLICTING` columns put stored walls in free floor."""
+        return self.conflicting <= MAX_CONFLICTING
 
     @property
     def feasible(self) -> bool:
-        return self.agreeing >= MIN_AGREEING and self.geometric >= MIN_GEOMETRIC
+        return (
+            self.agreeing >= MIN_AGREEING
+            and self.geometric >= MIN_GEOMETRIC
+            and self.consistent
+        )
 
 
 def column_pose_difference(view: ColumnFeatures, current: ColumnFeatures) -> ColumnEstimate | None:
@@ -214,13 +241,14 @@ def column_pose_difference(view: ColumnFeatures, current: ColumnFeatures) -> Col
     None when no hypothesis was voted (about 1.6 ms)."""
     best: ColumnEstimate | None = None
     for rot, t in _peaks(view, current):
-        geometric, agreeing, p, q = _verify(view, current, rot, t)
+        geometric, agreeing, conflicting, p, q = _verify(view, current, rot, t)
         if agreeing >= 6:
             rot2, t2 = _procrustes(p, q)
-            g2, a2, _, _ = _verify(view, current, rot2, t2)
+            g2, a2, c2, _, _ = _verify(view, current, rot2, t2)
             if a2 > agreeing:
-                rot, t, geometric, agreeing = rot2, t2, g2, a2
+                rot, t, geometric, agreeing, conflicting = rot2, t2, g2, a2, c2
         if best is None or agreeing > best.agreeing:
             rot = float((rot + np.pi) % (2.0 * np.pi) - np.pi)
-            best = ColumnEstimate(rot, np.asarray(t, dtype=np.float64), geometric, agreeing)
+            t = np.asarray(t, dtype=np.float64)
+            best = ColumnEstimate(rot, t, geometric, agreeing, conflicting)
     return best

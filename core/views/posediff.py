@@ -137,11 +137,12 @@ CONSENSUS_ROTATION_DEG = 6.0
 CONSENSUS_DIRECTION_DEG = 20.0
 CONSENSUS_MIN_INLIERS = 6
 CONSENSUS_MIN_GEOMETRIC = 60
-ESTIMATOR_VERSION = "5"
+ESTIMATOR_VERSION = "6"
 """Names what :func:`pose_difference` computes, for caches of its estimates: change it
 with anything that changes an estimate (3: features, floor outline and column check; 4: the
 floor grey of a row voted by the columns still showing floor; 5: the features' and the
-columns' agreement makes a pair feasible)."""
+columns' agreement makes a pair feasible; 6: the column check rejects stored walls in free
+floor)."""
 AT_VIEW_DISTANCE = 0.5
 """Estimated distance (camera heights) below which the robot is at the view."""
 
@@ -650,8 +651,11 @@ def estimates_agree(est: PoseDiff, col: ColumnEstimate) -> bool:
     same pose difference: rotations within :data:`CONSENSUS_ROTATION_DEG`, directions within
     :data:`CONSENSUS_DIRECTION_DEG`, each with its least support
     (:data:`CONSENSUS_MIN_INLIERS` inliers, :data:`CONSENSUS_MIN_GEOMETRIC` geometric
-    columns). False where the features give no direction."""
+    columns), the columns' walls not standing in free floor. False where the features give
+    no direction."""
     if est.inliers < CONSENSUS_MIN_INLIERS or col.geometric < CONSENSUS_MIN_GEOMETRIC:
+        return False
+    if not col.consistent:  # the columns' own free-floor test (core.views.columns)
         return False
     if not np.isfinite(est.direction):
         return False
