@@ -11,9 +11,10 @@ border of an area X_i or reaches its target (:func:`decision_due`), as in the pa
 just abandoned and prefers other candidates for a few steps
 (:class:`core.views.memory.TripMemory`; without it the robots cycle between two poses at the
 holes of image areas). Nothing else steers the robot, so the greedy success rate measures the
-learned values. The learner sees only the feasible views of each pose (from the
-pose-difference cache) and the teacher's signals; poses are read by the emulator and the
-teacher only.
+learned values -- with memory, against untrained values under the same controller, since the
+memory searches a little (:mod:`core.views.memory`). The learner sees only the feasible
+views of each pose (from the pose-difference cache) and the teacher's signals; poses are read
+by the emulator and the teacher only.
 """
 
 from __future__ import annotations
