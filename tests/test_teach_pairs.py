@@ -61,7 +61,6 @@ def test_the_figures_of_perfect_perception(setup) -> None:
         assert pairs["columns_rotation_right"] == 0.0  # the ideal table has no column estimate
 
 
-
 def test_areas_limited_to_8_m_are_taught_as_the_oracle_areas_are(setup) -> None:
     """The same perfect perception with no estimate beyond 8 m: the areas are those of
     ``pavlov experiment teach --areas oracle``, and teaching them reaches its figures."""
@@ -72,6 +71,7 @@ def test_areas_limited_to_8_m_are_taught_as_the_oracle_areas_are(setup) -> None:
     res = tp.summarise(world, capture, table, views)
     for name, task in res["perfect_reliability_test"].items():
         assert min(task["taught_success_per_seed"]) >= 0.95, name
+
 
 def test_rows_hold_the_estimate_used_and_the_features_alone(setup) -> None:
     world, capture, _ = setup

@@ -229,11 +229,7 @@ class ColumnEstimate:
 
     @property
     def feasible(self) -> bool:
-        return (
-            self.agreeing >= MIN_AGREEING
-            and self.geometric >= MIN_GEOMETRIC
-            and self.consistent
-        )
+        return self.agreeing >= MIN_AGREEING and self.geometric >= MIN_GEOMETRIC and self.consistent
 
 
 def column_pose_difference(view: ColumnFeatures, current: ColumnFeatures) -> ColumnEstimate | None:
