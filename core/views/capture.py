@@ -207,7 +207,8 @@ def travel_distances(xy: np.ndarray, neighbors: np.ndarray) -> np.ndarray:
 def junction_poses(capture: CaptureSet, corridors: set[str]) -> np.ndarray:
     """Capture indices of the corridor poses where corridors meet or turn: a neighbour 1 m
     away in a corridor both along x and along y (a pose inside a straight corridor has them
-    along one axis only).
+    along one axis only). Assumes the capture grid's 1 m lattice along x and y (the world's
+    topological nodes).
 
     Args:
         capture: the capture grid.
