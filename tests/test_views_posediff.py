@@ -301,3 +301,26 @@ def test_consensus_links_the_corridor_to_door_a(world, monkeypatch):
     for d, (_, _, truth) in zip(with_consensus, pairs, strict=True):
         if d.feasible:
             assert np.degrees(abs(_wrap(d.direction - truth))) < 20.0
+
+
+def test_near_pairs_also_agree_at_the_columns_rotation(world, monkeypatch):
+    """From the three corridor poses in front of door A to the doorway view, over drawn
+    headings: trying the features at the columns' rotation for near views links more pairs
+    than the features' own rotation alone, and no link points more than 45 degrees off (the
+    experiments' test of a false direction)."""
+    from core.views import posediff as pd
+
+    rng = np.random.default_rng(11)
+    pairs = []
+    for side in ((10.0, 4.0), (11.0, 4.0), (12.0, 4.0)):
+        for _ in range(6):
+            tv, tc = rng.uniform(-np.pi, np.pi, 2)
+            view, cur = _feat(world, (11.0, 5.0, tv)), _feat(world, (*side, tc))
+            pairs.append((view, cur, np.arctan2(5.0 - side[1], 11.0 - side[0]) - tc))
+    near = [pd.pose_difference(v, c) for v, c, _ in pairs]
+    monkeypatch.setattr(pd, "CONSENSUS_NEAR", 0.0)
+    own_rotation_only = [pd.pose_difference(v, c) for v, c, _ in pairs]
+    assert sum(d.feasible for d in near) > sum(d.feasible for d in own_rotation_only)
+    for d, (_, _, truth) in zip(near, pairs, strict=True):
+        if d.feasible:
+            assert np.degrees(abs(_wrap(d.direction - truth))) < 45.0

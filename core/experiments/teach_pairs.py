@@ -47,6 +47,7 @@ from core.views.columns import column_pose_difference
 from core.views.posediff import (
     ESTIMATOR_VERSION,
     extract_features,
+    match_bearings,
     match_features,
     pose_from_matches,
     with_column_estimate,
@@ -107,7 +108,7 @@ def _rows(poses: list[int]) -> dict[int, np.ndarray]:
                 qi, ti = match_features(cur, view)
             alone = pose_from_matches(view, cur, qi, ti, column_check=False)
             col = column_pose_difference(view.wall_columns, cur.wall_columns)
-            used = with_column_estimate(view, cur, alone, col)
+            used = with_column_estimate(view, cur, alone, col, match_bearings(view, cur, qi, ti))
             row[:, v] = (
                 used.feasible, used.at_view, used.direction,
                 alone.feasible, alone.rotation, alone.direction,

@@ -29,6 +29,10 @@ only calibration used):
    geometric columns. The two methods fail in different ways (features alias repeated
    texture, columns alias repeated room shapes), so their agreement is evidence neither
    gives alone: across a doorway or along a corridor, where each has too little support.
+   Where the columns put the view nearer than :data:`CONSENSUS_NEAR` camera heights, the
+   features' direction is also sought at the *columns'* rotation (the features' own rotation
+   is the weak part across a doorway: right for 0.34 of the door links, the columns' for
+   0.47), and agreement there counts too.
 4. **Distance, from dense column ranges.** The floor is flat and every wall, door or can
    stands on it, so in each column the *floor edge* (the first pixel above the image bottom
    that is not its row's floor grey) lies ``v = f c / rho`` pixels below the horizon:
@@ -94,6 +98,7 @@ __all__ = [
     "column_ranges",
     "distance_along",
     "extract_features",
+    "match_bearings",
     "match_features",
     "estimate_rotation",
     "estimates_agree",
@@ -137,12 +142,17 @@ CONSENSUS_ROTATION_DEG = 6.0
 CONSENSUS_DIRECTION_DEG = 20.0
 CONSENSUS_MIN_INLIERS = 6
 CONSENSUS_MIN_GEOMETRIC = 60
-ESTIMATOR_VERSION = "6"
+CONSENSUS_NEAR = 2.0
+"""Camera heights: nearer than this (by the columns) the features are also tried at the
+columns' rotation. Across a doorway (1-1.4 m) this links the corridor to door A for every one
+of 12 drawn pairs of headings (the features' own rotation: 8 of 12); over all pairs of the
+built-in map it adds 91 feasible pairs, 0.3% more of them without line of sight."""
+ESTIMATOR_VERSION = "7"
 """Names what :func:`pose_difference` computes, for caches of its estimates: change it
 with anything that changes an estimate (3: features, floor outline and column check; 4: the
 floor grey of a row voted by the columns still showing floor; 5: the features' and the
 columns' agreement makes a pair feasible; 6: the column check rejects stored walls in free
-floor)."""
+floor; 7: near pairs also agree at the columns' rotation)."""
 AT_VIEW_DISTANCE = 0.5
 """Estimated distance (camera heights) below which the robot is at the view."""
 
@@ -583,12 +593,9 @@ def pose_from_matches(
     rotation, _peak = _rotation_from_correlation(corr / view.profile.shape[0])
     nothing = PoseDiff(rotation, float("nan"), 0, 0, 0.0, float("inf"), False, False)
     if len(qi) == 0:
-        return _with_columns(view, current, nothing) if column_check else nothing
-    v_k, v_i = current.rows[qi], view.rows[ti]
-    ok = (np.abs(v_k) >= MIN_ROW_OFFSET_PX) & (np.abs(v_i) >= MIN_ROW_OFFSET_PX)
-    ok &= np.sign(v_k) == np.sign(v_i)
-    col_k, col_i = current.columns[qi][ok], view.columns[ti][ok]
-    bearings = _Bearings.of(col_k, col_i, v_k[ok], v_i[ok])
+        return _with_columns(view, current, nothing, None) if column_check else nothing
+    col_k, col_i, v_k, v_i = _usable(view, current, qi, ti)
+    bearings = _Bearings.of(col_k, col_i, v_k, v_i)
     best = nothing
     tried: list[float] = []
     for rot in _rotation_candidates(corr, col_k, col_i):
@@ -605,31 +612,73 @@ def pose_from_matches(
         if (est.feasible, est.inliers) > (best.feasible, best.inliers):
             best = est
     best = _with_geometry(view, current, best)
-    return _with_columns(view, current, best) if column_check else best
+    return _with_columns(view, current, best, bearings) if column_check else best
 
 
-def _with_columns(view: PanoramaFeatures, current: PanoramaFeatures, est: PoseDiff) -> PoseDiff:
+def match_bearings(
+    view: PanoramaFeatures, current: PanoramaFeatures, qi: np.ndarray, ti: np.ndarray
+) -> _Bearings | None:
+    """The usable matches ``(qi, ti)`` (:func:`match_features`) as :func:`pose_from_matches`
+    reads them, for :func:`with_column_estimate`; None without matches."""
+    return _Bearings.of(*_usable(view, current, qi, ti)) if len(qi) else None
+
+
+def _usable(
+    view: PanoramaFeatures, current: PanoramaFeatures, qi: np.ndarray, ti: np.ndarray
+) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """(columns in current, columns in view, row offsets in current, in view) of the matches
+    with both row offsets at least :data:`MIN_ROW_OFFSET_PX` on the same side of the
+    horizon."""
+    v_k, v_i = current.rows[qi], view.rows[ti]
+    ok = (np.abs(v_k) >= MIN_ROW_OFFSET_PX) & (np.abs(v_i) >= MIN_ROW_OFFSET_PX)
+    ok &= np.sign(v_k) == np.sign(v_i)
+    return current.columns[qi][ok], view.columns[ti][ok], v_k[ok], v_i[ok]
+
+
+def _with_columns(
+    view: PanoramaFeatures, current: PanoramaFeatures, est: PoseDiff, bearings: _Bearings | None
+) -> PoseDiff:
     """``est`` if it is feasible; otherwise the column-profile estimate
-    (:mod:`core.views.columns`) where that one is feasible or agrees with ``est``
+    (:mod:`core.views.columns`) where that one is feasible or agrees with the features
     (:func:`with_column_estimate`)."""
     if est.feasible or view.wall_columns is None or current.wall_columns is None:
         return est
     col = column_pose_difference(view.wall_columns, current.wall_columns)
-    return with_column_estimate(view, current, est, col)
+    return with_column_estimate(view, current, est, col, bearings)
+
+
+def _agree_at_columns_rotation(col: ColumnEstimate, bearings: _Bearings | None) -> bool:
+    """Whether, for a view the columns put nearer than :data:`CONSENSUS_NEAR`, the features'
+    direction at the columns' rotation agrees with the columns (:func:`estimates_agree`)."""
+    if bearings is None or float(np.hypot(*col.translation)) >= CONSENSUS_NEAR:
+        return False
+    agree = bearings.agreeing(col.rotation)
+    at_col = _direction_given_rotation(
+        col.rotation, bearings, agree, MIN_INLIERS, MIN_INLIER_FRACTION
+    )
+    return estimates_agree(at_col, col)
 
 
 def with_column_estimate(
-    view: PanoramaFeatures, current: PanoramaFeatures, est: PoseDiff, col: ColumnEstimate | None
+    view: PanoramaFeatures,
+    current: PanoramaFeatures,
+    est: PoseDiff,
+    col: ColumnEstimate | None,
+    bearings: _Bearings | None = None,
 ) -> PoseDiff:
     """The features' estimate ``est`` completed by the column check's ``col`` (computed by
     the caller): ``est`` if it is feasible, or if ``col`` is neither feasible nor in
-    agreement with it (:func:`estimates_agree`, with :data:`CONSENSUS`); otherwise ``col``'s
+    agreement with it (:func:`estimates_agree`, with :data:`CONSENSUS`) nor, for a near
+    view, with the features at its own rotation (``bearings``: :func:`match_bearings`; None
+    skips that); otherwise ``col``'s
     rotation, direction and distance, with its agreeing columns as ``inliers`` and agreeing
     over geometric columns as ``fraction``. :func:`pose_difference` is this with the column
     check computed only where the features fail."""
     if est.feasible or col is None:
         return est
-    if not col.feasible and not (CONSENSUS and estimates_agree(est, col)):
+    if not col.feasible and not (
+        CONSENSUS and (estimates_agree(est, col) or _agree_at_columns_rotation(col, bearings))
+    ):
         return est
     dist = float(np.hypot(*col.translation))
     at = bool(dist < AT_VIEW_DISTANCE and view_similarity(view, current) >= AT_VIEW_SIMILARITY)
