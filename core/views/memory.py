@@ -13,10 +13,13 @@ second choice for a while instead of turning back.
 
 Any memory that breaks cycles makes the controller try its second choice, which is a little
 search: on a line of three views it even reaches a goal that the values point away from
-(``tests/test_views_memory.py``). On the built-in map that search is small -- over 27
-layouts of stored views and the three tasks, untrained values (+-1e-7) reach the destination
-from 0.027 more of the poses with memory than without (at most 0.16), while the planner's
-values reach it from 0.09 more of the poses their bound allows. The teaching experiment
+(``tests/test_views_memory.py``). On the built-in map that search is small. Over 18 sets of
+areas (9 layouts of stored views, estimators 4 and 5) and the three tasks, untrained values
+(+-1e-7) reach the destination from 0.027 more of the poses with memory than without (at most
+0.16), while the planner's values reach it from 0.09 more of the poses their bound allows.
+On the ideal areas of ``pavlov experiment teach --areas oracle`` the search is larger:
+untrained values reach 0.52 / 0.48 / 0.48 of the poses with memory, 0.31 / 0.11 / 0.36
+without. The teaching experiment
 therefore reports the untrained values' success under the same controller. Remembering the
 views *reached* in a trip as well (never choosing them again) helped the planner slightly
 more but searches more, so it is not done.
