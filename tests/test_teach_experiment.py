@@ -50,3 +50,12 @@ def test_db_without_the_pavlov_command_is_refused(tmp_path: Path) -> None:
 
     with pytest.raises(SystemExit, match="pavlov experiment teach --db"):
         teach.main(["--db", "sqlite://", "--quick", "--out", str(tmp_path)])
+
+
+@pytest.mark.parametrize("views", ["0", "329"])
+def test_a_number_of_views_out_of_range_is_refused(tmp_path: Path, views: str) -> None:
+    from core.experiments import teach
+
+    with pytest.raises(SystemExit, match=rf"--views {views}: n_views must be in 1\.\.328"):
+        teach.main(["--views", views, "--quick", "--out", str(tmp_path)])
+    assert not (tmp_path / "results.json").exists()

@@ -264,8 +264,8 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         "--memory",
         action=argparse.BooleanOptionalAction,
         default=True,
-        help="the controller remembers each trip's reached and abandoned views "
-        "(core.views.memory; without: the paper's memoryless controller)",
+        help="the controller does not choose a target it has just abandoned again for 10 "
+        "steps (core.views.memory; without: the paper's memoryless controller)",
     )
     ap.add_argument(
         "--db",
