@@ -318,17 +318,22 @@ def test_at_50_hz_the_first_decision_comes_ten_steps_after_its_panorama(
     assert shown == [False] * 10 + [True, True]
 
 
+def _started_controller(task_client: TestClient):
+    """Start teaching the task and step once: (teaching service, live session, stored views,
+    the controller)."""
+    teaching = teaching_of(task_client)
+    live = task_client.app.state.live
+    task_client.post(f"/api/teach/{URL_TASK}/start")
+    live.step_once()
+    return teaching, live, teaching.views(), teaching.controller
+
+
 def test_the_controller_keeps_its_target_until_the_feasible_set_changes(
     task_client: TestClient,
 ) -> None:
     """Standing still, every scan finds the same views: the first choice stands, although
     epsilon-rejection at 0.99 would draw the target afresh each time."""
-    teaching = teaching_of(task_client)
-    live = task_client.app.state.live
-    views = teaching.views()
-    task_client.post(f"/api/teach/{URL_TASK}/start")
-    live.step_once()
-    controller = teaching.controller
+    teaching, live, views, controller = _started_controller(task_client)
     for k in range(len(views)):  # a stored view with others feasible around it
         pose = views.poses[k].copy()
         live.call(lambda s, p=pose: setattr(s.sim, "true_pose", p))
@@ -352,12 +357,7 @@ def test_the_controller_does_not_go_back_to_a_target_it_abandoned(
     other candidates remain (core.views.memory), as in the emulation."""
     from core.views.memory import ABANDON_STEPS
 
-    teaching = teaching_of(task_client)
-    live = task_client.app.state.live
-    views = teaching.views()
-    task_client.post(f"/api/teach/{URL_TASK}/start")
-    live.step_once()
-    controller = teaching.controller
+    teaching, live, views, controller = _started_controller(task_client)
     assert controller.memory is not None
 
     def decide_afresh() -> int | None:
