@@ -34,7 +34,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from core.geometry import wrap_angle
-from core.views.memory import TripMemory
+from core.views.memory import TripMemory, prefer_others
 from core.views.posediff import PanoramaFeatures, PoseDiff, extract_features
 from core.views.scan import StoredViewIndex, scan
 from core.views.td import epsilon_rejection
@@ -205,8 +205,9 @@ class TeachController:
             values = self.service.values_of(self.task.id)
             candidates = heading
             if self.memory is not None:
-                avoid = self.memory.avoid()[0, heading]
-                candidates = heading if avoid.all() else heading[~avoid]
+                mask = np.zeros((1, len(self.views.ids)), dtype=bool)
+                mask[0, heading] = True
+                candidates = np.flatnonzero(prefer_others(mask, self.memory.avoid())[0])
             target = epsilon_rejection(values, candidates, epsilon, self.rng)
         if target is not None:
             self._bearing_goal = float(odom[2]) + found[target].direction

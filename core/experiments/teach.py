@@ -114,15 +114,16 @@ def views_in_sight(world: World, capture: CaptureSet, views: np.ndarray) -> np.n
     return line_of_sight(xy, xy[np.asarray(views)], world.segments.a, world.segments.b)
 
 
-def oracle_estimates(world, capture, views, radius: float):
+def oracle_estimates(world, capture, views, radius: float, sight: np.ndarray | None = None):
     """``estimate(s, v)`` whose feasibility the hidden poses decide: view ``v`` is feasible
     from capture pose ``s`` when it lies within ``radius`` metres in line of sight; the robot
     is at the view within 0.5 m; the direction is the true bearing. For the upper bound
-    only -- never used by the live app."""
+    only -- never used by the live app. ``sight``: :func:`views_in_sight`, if the caller has
+    it already."""
     from core.views.posediff import PoseDiff
 
     p = capture.poses
-    sight = views_in_sight(world, capture, views)
+    sight = views_in_sight(world, capture, views) if sight is None else sight
 
     def estimate(s: int, v: int) -> PoseDiff:
         delta = p[views[v], :2] - p[s, :2]
@@ -284,7 +285,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         world, capture, views = experiment_views(
             args.map, args.seed, doorway_views=args.doorway_views, n_views=args.views
         )
-    except ValueError as err:  # --views out of range, or fewer than the doorways and junctions
+    except ValueError as err:  # --views out of range
         raise SystemExit(f"--views {args.views}: {err}") from None
     _log(
         f"{len(capture)} capture poses, {len(views)} stored views "
@@ -320,12 +321,12 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     _log(f"pose differences ready ({done} computed, {time.perf_counter() - t0:.1f} s)")
     quality = posediff_quality(capture, views, cache)
     image_world = build_view_world(capture, views, cache.get, move=args.move)
-    ideal_world = build_view_world(
-        capture, views, oracle_estimates(world, capture, views, args.oracle_radius), move=args.move
-    )
+    sight = views_in_sight(world, capture, views)
+    ideal = oracle_estimates(world, capture, views, args.oracle_radius, sight)
+    ideal_world = build_view_world(capture, views, ideal, move=args.move)
     vw = ideal_world if args.areas == "oracle" else image_world
     areas = area_report(
-        area_variants(image_world, ideal_world, views_in_sight(world, capture, views)),
+        area_variants(image_world, ideal_world, sight),
         {t: destination_mask(vw, EmulatedTeacher(world, t)) for t in TASKS},
         memory=args.memory,
     )

@@ -34,7 +34,7 @@ from __future__ import annotations
 
 import numpy as np
 
-__all__ = ["ABANDON_STEPS", "TripMemory"]
+__all__ = ["ABANDON_STEPS", "TripMemory", "prefer_others"]
 
 ABANDON_STEPS = 10
 """Steps after abandoning a target during which it is not chosen again (it is left out of
@@ -73,3 +73,17 @@ class TripMemory:
     def step(self) -> None:
         """One step has passed."""
         np.maximum(self.cooldown - 1, 0, out=self.cooldown)
+
+
+def prefer_others(candidates: np.ndarray, drop: np.ndarray) -> np.ndarray:
+    """(B, V) bool: each robot's ``candidates`` less its ``drop`` views, unless that leaves it
+    none (then all its candidates). The rule by which
+    :func:`core.views.training.target_candidates` leaves out the views stood at and those
+    :meth:`TripMemory.avoid` names, and by which the live controller
+    (:mod:`server.teach_controller`) leaves out the latter.
+
+    Args:
+        candidates, drop: (B, V) bool.
+    """
+    kept = candidates & ~drop
+    return np.where(kept.any(axis=1)[:, None], kept, candidates)

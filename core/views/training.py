@@ -25,7 +25,7 @@ from dataclasses import dataclass, field
 import numpy as np
 
 from core.views.capture import CaptureSet
-from core.views.memory import TripMemory
+from core.views.memory import TripMemory, prefer_others
 from core.views.posediff import PoseDiff
 from core.views.td import TDParams, epsilon_greedy, epsilon_rejection, td_update
 from core.views.teacher import PUNISHMENT, REWARD, EmulatedTeacher
@@ -204,13 +204,8 @@ def target_candidates(
         avoid: (B, V) bool views not to choose while others remain
             (:meth:`TripMemory.avoid`), or None.
     """
-    feas = world.feasible_mask[poses]
-    cand = feas & ~world.at_view[poses]
-    cand = np.where(cand.any(axis=1)[:, None], cand, feas)
-    if avoid is None:
-        return cand
-    free = cand & ~avoid
-    return np.where(free.any(axis=1)[:, None], free, cand)
+    cand = prefer_others(world.feasible_mask[poses], world.at_view[poses])
+    return cand if avoid is None else prefer_others(cand, avoid)
 
 
 def decision_due(
