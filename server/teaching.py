@@ -173,7 +173,8 @@ def load_or_build_views(
     Capturing renders a panorama at every grid pose (about a second on the built-in map);
     the stored views are those of :func:`core.views.capture.stored_view_layout` (doorways
     and corridor junctions, the rest spread by travel distance; fixed seeds), as in the
-    teaching experiment.
+    teaching experiment but without its views ahead (:mod:`core.views.ahead`), whose
+    3,500 pose differences would hold up the first start by about 15 s.
     """
     with transaction(sessions) as session:
         rows = list_stored_views(session=session, map_id=map_id)

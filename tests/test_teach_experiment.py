@@ -39,9 +39,13 @@ def test_second_run_reads_every_estimate_from_the_database(
         assert task["planner_success"] <= task["reachable"]
         assert task["untrained_success"] <= task["reachable"]
         assert allow["images"]["tasks"][name]["bound"] == task["reachable"]
+        # the views ahead let the robot go both ways along the corridors: the image areas'
+        # bound is 0.83 / 0.82 / 0.92 (0.41 / 0.28 / 0.32 with the views spread by distance)
+        assert task["reachable"] >= 0.75, name
         # the ideal areas (line of sight within 8 m) link nearly every pose; with 43 views,
-        # most of them in the corridors, a few room poses see no view that leads on
-        assert allow["ideal"]["tasks"][name]["bound"] >= max(0.97, task["reachable"])
+        # 42 of them in doorways and along the corridors (the views ahead), some room poses
+        # see no view that leads on (0.948 / 0.933 / 0.985)
+        assert allow["ideal"]["tasks"][name]["bound"] >= max(0.93, task["reachable"])
     engine.dispose()
 
 

@@ -15,7 +15,11 @@ from core.views.posediff import ESTIMATOR_VERSION, pose_difference
 
 @pytest.fixture(scope="module")
 def setup():
-    return experiment_views(None, 0)
+    """The built-in map's capture grid and 43 views spread by travel distance, without the
+    views ahead: those are chosen for the image areas and leave the rooms few views, so that
+    perfect perception within 8 m reaches A from 0.948 of the poses only (what these tests
+    pin is what perfect perception teaches where the views are spread)."""
+    return experiment_views(None, 0, ahead=False)
 
 
 def _ideal_table(world, capture) -> dict[str, np.ndarray]:

@@ -51,21 +51,35 @@ def _log(msg: str) -> None:
 
 
 def experiment_views(
-    map_path: str | None, seed: int, *, doorway_views: bool = True, n_views: int = N_VIEWS
+    map_path: str | None,
+    seed: int,
+    *,
+    doorway_views: bool = True,
+    n_views: int = N_VIEWS,
+    ahead: bool = True,
 ) -> tuple[World, CaptureSet, np.ndarray]:
     """The experiment's world (``map_path`` or the built-in map), its capture grid (headings
     from ``[seed, 0]``) and its ``n_views`` stored views.
 
     With ``doorway_views``, :func:`~core.views.capture.stored_view_layout` (doorways and
-    corridor junctions first, the rest spread by travel distance, corridors denser); without,
-    farthest-point sampling over straight-line distance from a first view drawn from
-    ``[seed, 1]``.
+    corridor junctions first; with ``ahead``, the views ahead along the corridors by the
+    panoramas' pose differences, :mod:`core.views.ahead`, about 15 s on the built-in map;
+    the rest spread by travel distance, corridors denser); without, farthest-point sampling
+    over straight-line distance from a first view drawn from ``[seed, 1]``.
     """
     world = load_world(map_path) if map_path else load_world()
     capture = capture_grid(world, np.random.default_rng([seed, 0]))
     rng = np.random.default_rng([seed, 1])
     if doorway_views:
-        views = stored_view_layout(world, capture, n_views, rng)
+        feats: dict[int, object] = {}
+
+        def estimate(s: int, v: int):
+            for i in (s, v):
+                if i not in feats:
+                    feats[i] = extract_features(capture.panoramas[i])
+            return pose_difference(feats[v], feats[s])
+
+        views = stored_view_layout(world, capture, n_views, rng, estimate if ahead else None)
     else:
         views = choose_stored_views(capture.poses[:, :2], n_views, rng)
     return world, capture, views
@@ -256,6 +270,14 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         "by travel distance with corridors denser (without: by straight-line distance)",
     )
     ap.add_argument(
+        "--ahead",
+        action=argparse.BooleanOptionalAction,
+        default=True,
+        help="with --doorway-views, also store the views ahead that let the robot go both "
+        "ways along every corridor, found by the panoramas' pose differences "
+        "(core.views.ahead; about 15 s)",
+    )
+    ap.add_argument(
         "--views",
         type=int,
         default=N_VIEWS,
@@ -283,7 +305,11 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     t0 = time.perf_counter()
     try:
         world, capture, views = experiment_views(
-            args.map, args.seed, doorway_views=args.doorway_views, n_views=args.views
+            args.map,
+            args.seed,
+            doorway_views=args.doorway_views,
+            n_views=args.views,
+            ahead=args.ahead,
         )
     except ValueError as err:  # --views out of range
         raise SystemExit(f"--views {args.views}: {err}") from None
@@ -341,6 +367,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         "areas": args.areas,
         "oracle_radius_m": args.oracle_radius if args.areas == "oracle" else None,
         "doorway_views": bool(args.doorway_views),
+        "views_ahead": bool(args.doorway_views and args.ahead),
         "memory": bool(args.memory),
         "params": params.__dict__,
         "n_views": len(views),

@@ -13,7 +13,9 @@ motion emulator only -- nothing that learns or navigates reads them.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from dataclasses import dataclass
+from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -22,6 +24,9 @@ from core.sim.camera import render_panorama
 from core.sim.lighting import Lighting
 from core.world.model import World
 
+if TYPE_CHECKING:
+    from core.views.posediff import PoseDiff
+
 __all__ = [
     "CaptureSet",
     "capture_grid",
@@ -29,6 +34,7 @@ __all__ = [
     "doorway_poses",
     "junction_poses",
     "lattice_neighbors",
+    "step_towards",
     "stored_view_layout",
     "travel_distances",
 ]
@@ -97,6 +103,23 @@ def lattice_neighbors(
     for i, r in enumerate(rows):
         out[i, : len(r)] = r
     return out
+
+
+def step_towards(xy: np.ndarray, neighbors: np.ndarray, s: int, targets: np.ndarray) -> np.ndarray:
+    """(T,) int64: the grid pose one step from ``s`` towards each target -- the neighbour of
+    ``s`` nearest it, as in the paper's emulation (``s`` itself when it has no neighbour).
+
+    Args:
+        xy: (N, 2) capture positions, metres.
+        neighbors: (N, K) neighbour indices, -1 padded.
+        s: the current capture index.
+        targets: (T, 2) target positions, metres.
+    """
+    cand = neighbors[s][neighbors[s] >= 0]
+    if len(cand) == 0:
+        return np.full(len(targets), s, dtype=np.int64)
+    dist = np.linalg.norm(xy[cand][:, None] - np.asarray(targets)[None], axis=2)  # (C, T)
+    return cand[np.argmin(dist, axis=0)]
 
 
 def capture_grid(
@@ -243,12 +266,18 @@ def doorway_poses(world: World, xy: np.ndarray) -> np.ndarray:
 
 
 def stored_view_layout(
-    world: World, capture: CaptureSet, n_views: int, rng: np.random.Generator
+    world: World,
+    capture: CaptureSet,
+    n_views: int,
+    rng: np.random.Generator,
+    estimate: Callable[[int, int], PoseDiff] | None = None,
 ) -> np.ndarray:
     """Where a person walking the robot around stores ``n_views`` views: in every open
     doorway and at every corridor junction first (the places where the way branches; as many
-    as ``n_views`` allows, doorways first), the rest spread by farthest-point sampling over
-    the travel distance on the capture grid, a corridor pose's distance counting
+    as ``n_views`` allows, doorways first); then, with ``estimate``, the views ahead that
+    let the robot go both ways along every corridor
+    (:func:`core.views.ahead.views_ahead`); the rest spread by farthest-point sampling
+    over the travel distance on the capture grid, a corridor pose's distance counting
     :data:`CORRIDOR_WEIGHT` times.
 
     Args:
@@ -256,20 +285,26 @@ def stored_view_layout(
         capture: its capture grid.
         n_views: how many views (1 .. len(capture)).
         rng: draws the first view when the map has neither doorway nor junction.
+        estimate: ``estimate(s, v)``, the pose difference of the panorama at capture pose
+            ``v`` seen from capture pose ``s``; None: no views ahead.
 
     Returns:
         (n_views,) int64 capture indices, in the order chosen.
     """
+    from core.views.ahead import views_ahead
+
     xy = capture.poses[:, :2]
     corridors = {r.name for r in world.rooms if r.kind == "corridor"}
-    include = [*doorway_poses(world, xy), *junction_poses(capture, corridors)]
-    include = list(dict.fromkeys(int(i) for i in include))[: max(n_views, 0)]
+    doorways = doorway_poses(world, xy)
+    include = [*doorways, *junction_poses(capture, corridors)]
+    include = list(dict.fromkeys(int(i) for i in include))
+    distances = travel_distances(xy, capture.neighbors)
+    if estimate is not None and include:
+        walk = [s for s, r in enumerate(capture.rooms) if r in corridors]
+        walk = np.array(sorted({*walk, *doorways.tolist()}), dtype=np.int64)
+        include += views_ahead(capture, walk, estimate, include, distances)
+    include = include[: max(n_views, 0)]
     weights = np.where([r in corridors for r in capture.rooms], CORRIDOR_WEIGHT, 1.0)
     return choose_stored_views(
-        xy,
-        n_views,
-        rng,
-        include=include,
-        distances=travel_distances(xy, capture.neighbors),
-        weights=weights,
+        xy, n_views, rng, include=include, distances=distances, weights=weights
     )

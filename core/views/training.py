@@ -24,7 +24,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from core.views.capture import CaptureSet
+from core.views.capture import CaptureSet, step_towards
 from core.views.memory import TripMemory, prefer_others
 from core.views.posediff import PoseDiff
 from core.views.td import TDParams, epsilon_greedy, epsilon_rejection, td_update
@@ -135,9 +135,7 @@ def view_world_from_masks(
             table[s] = s
             continue
         if move == "paper":
-            target = xy[views]  # (V, 2)
-            dist = np.linalg.norm(xy[cand][:, None] - target[None], axis=2)  # (C, V)
-            table[s] = cand[np.argmin(dist, axis=0)]
+            table[s] = step_towards(xy, nb, s, xy[views])
         elif move == "estimated" and direction is not None:
             world_dir = theta[s] + direction[s]  # (V,)
             step = xy[cand] - xy[s][None]
