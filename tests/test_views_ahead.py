@@ -126,3 +126,11 @@ def test_the_built_in_layout_covers_every_corridor_link_with_views_ahead():
     assert not _covered(cap, links, plain.tolist(), estimate).all()
     with pytest.raises(ValueError, match="n_views"):
         stored_view_layout(world, cap, 0, np.random.default_rng(1), estimate)
+
+
+def test_views_ahead_start_from_nothing_when_nothing_is_stored():
+    cap = _line(6)
+    dist = travel_distances(cap.poses[:, :2], cap.neighbors)
+    estimate = _within(cap, 2.0)
+    added = views_ahead(cap, np.arange(6), estimate, [], dist)
+    assert _covered(cap, corridor_steps(cap, np.arange(6)), added, estimate).all()

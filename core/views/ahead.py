@@ -74,7 +74,7 @@ def views_ahead(
         estimate: ``estimate(s, v)``: the pose difference of the view at capture pose ``v``
             seen from capture pose ``s`` (about 5 ms each; about 3,500 pairs on the built-in
             map).
-        chosen: capture indices already stored (at least one).
+        chosen: capture indices already stored.
         distances: (N, N) travel distances, metres
             (:func:`core.views.capture.travel_distances`).
         radius: metres, see :data:`AHEAD_RADIUS_M`.
@@ -96,7 +96,7 @@ def views_ahead(
             covers[rows[links[rows, 1] == c], v] = True
     taken = [int(c) for c in chosen]
     done = covers[:, taken].any(axis=1)
-    far = distances[taken].min(axis=0)
+    far = distances[taken].min(axis=0) if taken else np.full(len(capture), np.inf)
     added: list[int] = []
     while True:
         gain = covers[~done].sum(axis=0)

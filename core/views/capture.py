@@ -291,7 +291,7 @@ def stored_view_layout(
     Returns:
         (n_views,) int64 capture indices, in the order chosen.
     """
-    from core.views.ahead import views_ahead
+    from core.views.ahead import views_ahead  # here: core.views.ahead imports this module
 
     xy = capture.poses[:, :2]
     corridors = {r.name for r in world.rooms if r.kind == "corridor"}
@@ -299,7 +299,7 @@ def stored_view_layout(
     include = [*doorways, *junction_poses(capture, corridors)]
     include = list(dict.fromkeys(int(i) for i in include))
     distances = travel_distances(xy, capture.neighbors)
-    if estimate is not None and include:
+    if estimate is not None:
         walk = [s for s, r in enumerate(capture.rooms) if r in corridors]
         walk = np.array(sorted({*walk, *doorways.tolist()}), dtype=np.int64)
         include += views_ahead(capture, walk, estimate, include, distances)
