@@ -300,6 +300,8 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     ap.add_argument("--out", required=True)
     ap.add_argument("--quick", action="store_true", help="10 epochs, 2 seeds")
     args = ap.parse_args(argv)
+    if args.db is not None and pose_cache is None:
+        raise SystemExit("--db needs the pavlov command: pavlov experiment teach --db URL")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
@@ -318,12 +320,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         f"({time.perf_counter() - t0:.1f} s)"
     )
     key = cache_key(args.seed, len(capture), views)
-    if args.db is not None:
-        if pose_cache is None:
-            raise SystemExit("--db needs the pavlov command: pavlov experiment teach --db URL")
-        cache = pose_cache(args.db, world, key)
-    else:
-        cache = _npz_cache(out, key)
+    cache = pose_cache(args.db, world, key) if args.db is not None else _npz_cache(out, key)
     feats: dict[int, object] = {}
 
     def feat(i: int):

@@ -293,6 +293,8 @@ def stored_view_layout(
     """
     from core.views.ahead import views_ahead  # here: core.views.ahead imports this module
 
+    if not 0 < n_views <= len(capture):  # before the views ahead's pose differences
+        raise ValueError(f"n_views must be in 1..{len(capture)}, got {n_views}")
     xy = capture.poses[:, :2]
     corridors = {r.name for r in world.rooms if r.kind == "corridor"}
     doorways = doorway_poses(world, xy)
