@@ -31,7 +31,13 @@ from core.views.capture import (
     choose_stored_views,
     stored_view_layout,
 )
-from core.views.posediff import ESTIMATOR_VERSION, extract_features, pose_difference
+from core.views.posediff import (
+    ESTIMATOR_VERSION,
+    PanoramaFeatures,
+    PoseDiff,
+    extract_features,
+    pose_difference,
+)
 from core.views.td import TDParams
 from core.views.teacher import EmulatedTeacher
 from core.views.training import build_view_world, destination_mask, greedy_success, train_task
@@ -50,6 +56,62 @@ def _log(msg: str) -> None:
     print(f"[teach] {msg}", file=sys.stderr, flush=True)
 
 
+class CaptureEstimates:
+    """Pose differences between capture poses, each pair and each panorama's features
+    computed once: the views ahead of the layout and the cache of estimates share them.
+
+    ``estimates(s, v)`` is the pose difference of the panorama at capture pose ``v`` seen
+    from capture pose ``s`` (:func:`~core.views.posediff.pose_difference`).
+    """
+
+    def __init__(self, capture: CaptureSet) -> None:
+        self.capture = capture
+        self._features: dict[int, PanoramaFeatures] = {}
+        self._pairs: dict[tuple[int, int], PoseDiff] = {}
+
+    def features(self, i: int) -> PanoramaFeatures:
+        """The features of capture pose ``i``'s panorama."""
+        if i not in self._features:
+            self._features[i] = extract_features(self.capture.panoramas[i])
+        return self._features[i]
+
+    def __call__(self, s: int, v: int) -> PoseDiff:
+        key = (int(s), int(v))
+        if key not in self._pairs:
+            self._pairs[key] = pose_difference(self.features(key[1]), self.features(key[0]))
+        return self._pairs[key]
+
+
+def experiment_capture(map_path: str | None, seed: int) -> tuple[World, CaptureSet]:
+    """The experiment's world (``map_path`` or the built-in map) and its capture grid
+    (headings from ``[seed, 0]``)."""
+    world = load_world(map_path) if map_path else load_world()
+    return world, capture_grid(world, np.random.default_rng([seed, 0]))
+
+
+def experiment_layout(
+    world: World,
+    capture: CaptureSet,
+    seed: int,
+    *,
+    doorway_views: bool = True,
+    n_views: int = N_VIEWS,
+    estimate: Callable[[int, int], PoseDiff] | None = None,
+) -> np.ndarray:
+    """The experiment's ``n_views`` stored views (capture indices).
+
+    With ``doorway_views``, :func:`~core.views.capture.stored_view_layout` (doorways and
+    corridor junctions first; with ``estimate``, the views ahead along the corridors,
+    :mod:`core.views.ahead`, about 15 s of pose differences on the built-in map; the rest
+    spread by travel distance, corridors denser); without, farthest-point sampling over
+    straight-line distance from a first view drawn from ``[seed, 1]``.
+    """
+    rng = np.random.default_rng([seed, 1])
+    if doorway_views:
+        return stored_view_layout(world, capture, n_views, rng, estimate)
+    return choose_stored_views(capture.poses[:, :2], n_views, rng)
+
+
 def experiment_views(
     map_path: str | None,
     seed: int,
@@ -58,30 +120,13 @@ def experiment_views(
     n_views: int = N_VIEWS,
     ahead: bool = True,
 ) -> tuple[World, CaptureSet, np.ndarray]:
-    """The experiment's world (``map_path`` or the built-in map), its capture grid (headings
-    from ``[seed, 0]``) and its ``n_views`` stored views.
-
-    With ``doorway_views``, :func:`~core.views.capture.stored_view_layout` (doorways and
-    corridor junctions first; with ``ahead``, the views ahead along the corridors by the
-    panoramas' pose differences, :mod:`core.views.ahead`, about 15 s on the built-in map;
-    the rest spread by travel distance, corridors denser); without, farthest-point sampling
-    over straight-line distance from a first view drawn from ``[seed, 1]``.
-    """
-    world = load_world(map_path) if map_path else load_world()
-    capture = capture_grid(world, np.random.default_rng([seed, 0]))
-    rng = np.random.default_rng([seed, 1])
-    if doorway_views:
-        feats: dict[int, object] = {}
-
-        def estimate(s: int, v: int):
-            for i in (s, v):
-                if i not in feats:
-                    feats[i] = extract_features(capture.panoramas[i])
-            return pose_difference(feats[v], feats[s])
-
-        views = stored_view_layout(world, capture, n_views, rng, estimate if ahead else None)
-    else:
-        views = choose_stored_views(capture.poses[:, :2], n_views, rng)
+    """:func:`experiment_capture` and :func:`experiment_layout`, the views ahead found by
+    fresh pose differences when ``ahead``."""
+    world, capture = experiment_capture(map_path, seed)
+    estimate = CaptureEstimates(capture) if ahead else None
+    views = experiment_layout(
+        world, capture, seed, doorway_views=doorway_views, n_views=n_views, estimate=estimate
+    )
     return world, capture, views
 
 
@@ -134,8 +179,6 @@ def oracle_estimates(world, capture, views, radius: float, sight: np.ndarray | N
     is at the view within 0.5 m; the direction is the true bearing. For the upper bound
     only -- never used by the live app. ``sight``: :func:`views_in_sight`, if the caller has
     it already."""
-    from core.views.posediff import PoseDiff
-
     p = capture.poses
     sight = views_in_sight(world, capture, views) if sight is None else sight
 
@@ -305,13 +348,16 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
+    world, capture = experiment_capture(args.map, args.seed)
+    estimates = CaptureEstimates(capture)
     try:
-        world, capture, views = experiment_views(
-            args.map,
+        views = experiment_layout(
+            world,
+            capture,
             args.seed,
             doorway_views=args.doorway_views,
             n_views=args.views,
-            ahead=args.ahead,
+            estimate=estimates if args.ahead else None,
         )
     except ValueError as err:  # --views out of range
         raise SystemExit(f"--views {args.views}: {err}") from None
@@ -321,18 +367,11 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     )
     key = cache_key(args.seed, len(capture), views)
     cache = pose_cache(args.db, world, key) if args.db is not None else _npz_cache(out, key)
-    feats: dict[int, object] = {}
-
-    def feat(i: int):
-        if i not in feats:
-            feats[i] = extract_features(capture.panoramas[i])
-        return feats[i]
-
     pairs = [(s, v) for s in range(len(capture)) for v in range(len(views))]
     done = fill_cache(
         cache,
         pairs,
-        lambda s, v: pose_difference(feat(int(views[v])), feat(s)),
+        lambda s, v: estimates(s, int(views[v])),
         progress=lambda k: _log(f"pose differences: {k}/{len(pairs)}"),
     )
     if done:

@@ -34,18 +34,20 @@ import argparse
 import json
 import sys
 import time
+from collections.abc import Callable
 from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
-from core.experiments.teach import TASKS, experiment_views
+from core.experiments.teach import TASKS, experiment_capture, experiment_layout
 from core.experiments.teach_areas import area_report
 from core.geometry import line_of_sight, wrap_angle
-from core.views.capture import CaptureSet, capture_grid
+from core.views.capture import CaptureSet
 from core.views.columns import column_pose_difference
 from core.views.posediff import (
     ESTIMATOR_VERSION,
+    PoseDiff,
     extract_features,
     match_bearings,
     match_features,
@@ -59,7 +61,6 @@ from core.views.training import (
     train_task,
     view_world_from_masks,
 )
-from core.world import load_world
 from core.world.model import World
 
 TAUGHT_SEEDS = 3
@@ -85,8 +86,7 @@ def _log(msg: str) -> None:
 
 def _setup_worker(map_path: str | None, seed: int) -> None:
     """Each worker renders the same capture grid (deterministic in ``seed``) once."""
-    world = load_world(map_path) if map_path else load_world()
-    capture = capture_grid(world, np.random.default_rng([seed, 0]))
+    _, capture = experiment_capture(map_path, seed)
     _WORKER["features"] = [extract_features(p) for p in capture.panoramas]
 
 
@@ -140,6 +140,19 @@ def pair_table(
     for name in ("feasible", "at_view", "feat_feasible"):
         np.fill_diagonal(table[name], 1.0)
     return table
+
+
+def table_estimate(table: dict[str, np.ndarray]) -> Callable[[int, int], PoseDiff]:
+    """``estimate(s, v)`` read from the pair table: the feasibility and ``at_view`` of the
+    estimate used (:func:`~core.views.posediff.pose_difference`'s, which the rows hold) and
+    its direction; the other fields are unknown (NaN or 0)."""
+    feasible, at_view, direction = table["feasible"], table["at_view"], table["direction"]
+
+    def estimate(s: int, v: int) -> PoseDiff:
+        return PoseDiff(float("nan"), float(direction[s, v]), 0, 0, 0.0, float("nan"),
+                        bool(at_view[s, v] > 0.5), bool(feasible[s, v] > 0.5))  # fmt: skip
+
+    return estimate
 
 
 def _truth(world: World, capture: CaptureSet) -> dict[str, np.ndarray]:
@@ -356,7 +369,7 @@ def main(argv: list[str] | None = None) -> int:
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    world, capture, views = experiment_views(args.map, args.seed)
+    world, capture = experiment_capture(args.map, args.seed)
     key = f"{args.seed}:{len(capture)}:{ESTIMATOR_VERSION}:{world.name}"
     cache = out / "pairs.npz"
     table = None
@@ -368,6 +381,8 @@ def main(argv: list[str] | None = None) -> int:
     if table is None:
         table = pair_table(capture, args.map, args.seed, args.workers)
         np.savez_compressed(cache, key=np.array(key), **table)
+    # the teaching experiment's views; the table holds the pose differences they need
+    views = experiment_layout(world, capture, args.seed, estimate=table_estimate(table))
     results: dict[str, object] = {
         "map": world.name,
         "seed": args.seed,
