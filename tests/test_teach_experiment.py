@@ -63,3 +63,31 @@ def test_a_number_of_views_out_of_range_is_refused(tmp_path: Path, views: str) -
     with pytest.raises(SystemExit, match=rf"--views {views}: n_views must be in 1\.\.328"):
         teach.main(["--views", views, "--quick", "--out", str(tmp_path)])
     assert not (tmp_path / "results.json").exists()
+
+
+PAPER_PLAN = Path(__file__).resolve().parents[1] / "docs/results/teach/paper_map/map.json"
+
+
+def test_the_paper_plan_is_taught_with_ideal_areas() -> None:
+    """On a floor like the paper's Figure 3 (one corridor, rooms A, B and the Lab off it)
+    with ideal areas, the paper's learning (epsilon-rejection, its parameters, 50 epochs of
+    100 steps) teaches every task from every pose. Over these views (spread, no views
+    ahead: no pose differences needed) every task reaches 1.000 on each of 5 seeds with both
+    policies, 90% after 1-13 epochs; over the experiment's views too
+    (``docs/results/teach/paper_map/oracle/``)."""
+    import numpy as np
+
+    from core.experiments.teach import TASKS, experiment_views, oracle_estimates, views_in_sight
+    from core.views.teacher import EmulatedTeacher
+    from core.views.training import build_view_world, destination_mask, train_task
+
+    world, capture, views = experiment_views(str(PAPER_PLAN), 0, ahead=False)
+    assert len(capture) == 168 and len(views) == 43
+    sight = views_in_sight(world, capture, views)
+    areas = build_view_world(capture, views, oracle_estimates(world, capture, views, 8.0, sight))
+    for task in TASKS:
+        teacher = EmulatedTeacher(world, task)
+        run = train_task(areas, teacher, np.random.default_rng([0, 7, 0]))
+        assert destination_mask(areas, teacher).mean() < 0.4, task  # starts mostly outside
+        assert run.success[-1] >= 0.95, (task, run.success[-1])
+        assert run.epochs_to_90 is not None and run.epochs_to_90 <= 25, task
