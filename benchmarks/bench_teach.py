@@ -12,7 +12,11 @@ decision (so a reward updates real active fields). Then it presses Reward ``--re
 times. ``reward_to_scene_ms`` is the time from the button's callback to the end of the
 ``server.atomic()`` block that assigns the new square colours (the TD step, the one
 transaction that writes values and event, and the recolouring); the median and the 90th
-percentile are printed. ``view_database_build_s`` is the first start's capture and storing.
+percentile are printed. ``view_database_build_s`` is the first start's view database: the
+capture, the layout with its views ahead (most of it: their pose differences), the storing
+and the features; ``view_database_rebuild_s`` is a second new database in the same process,
+whose layout comes from the process's memo (:func:`server.teaching.view_layout`) -- what
+every further app of a test run pays. Their difference is about the layout's time.
 
 ``teach_step_ms_*``: the simulation step's duration while the controller teaches, stepped at
 the session's rate (10 Hz) for ``paced_steps`` steps, with the scans beside the simulation
@@ -31,10 +35,13 @@ from dataclasses import replace
 from pathlib import Path
 
 import numpy as np
+from sqlalchemy import Engine
+from sqlalchemy.orm import Session, sessionmaker
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 
 from core.world import load_world  # noqa: E402
+from core.world.model import World  # noqa: E402
 from server.live import LiveSession  # noqa: E402
 from server.scene import SceneAdapter  # noqa: E402
 from server.teach_controller import lag_steps  # noqa: E402
@@ -58,21 +65,37 @@ def _paced_steps(live: LiveSession, teaching: TeachingService, steps: int) -> li
     return durations
 
 
+def _new_database(path: Path, world: World) -> tuple[Engine, sessionmaker[Session], int]:
+    """A migrated SQLite database at ``path`` with the map's row: (engine, sessions, map id)."""
+    engine = make_engine(f"sqlite:///{path}")
+    upgrade(engine)
+    sessions = session_factory(engine)
+    with transaction(sessions) as session:
+        map_id = get_or_create_map(session=session, name=world.name,
+                                   map_json=world.source_json).id  # fmt: skip
+    return engine, sessions, map_id
+
+
+def _build_seconds(teaching: TeachingService) -> float:
+    start = time.perf_counter()
+    teaching.views()
+    return time.perf_counter() - start
+
+
 def run(repeats: int, steps: int = 100) -> dict[str, float | int]:
     """All figures, as a dict."""
     world = load_world()
     with tempfile.TemporaryDirectory() as tmp:
-        engine = make_engine(f"sqlite:///{Path(tmp) / 'bench.sqlite'}")
-        upgrade(engine)
-        sessions = session_factory(engine)
-        with transaction(sessions) as session:
-            map_id = get_or_create_map(session=session, name=world.name,
-                                       map_json=world.source_json).id  # fmt: skip
+        engine, sessions, map_id = _new_database(Path(tmp) / "bench.sqlite", world)
         live = LiveSession(world, seed=0)
         teaching = TeachingService(sessions, map_id, world, live)
-        start = time.perf_counter()
+        build_s = _build_seconds(teaching)
         views = teaching.views()
-        build_s = time.perf_counter() - start
+        again, again_sessions, again_map = _new_database(Path(tmp) / "again.sqlite", world)
+        try:
+            rebuild_s = _build_seconds(TeachingService(again_sessions, again_map, world))
+        finally:
+            again.dispose()
         try:
             with SceneAdapter(live, port=0, teaching=teaching) as scene:
                 panel = scene.teach
@@ -105,6 +128,7 @@ def run(repeats: int, steps: int = 100) -> dict[str, float | int]:
         "active_views": active,
         "stored_views": len(views),
         "view_database_build_s": build_s,
+        "view_database_rebuild_s": rebuild_s,
         "repeats": repeats,
     }
 

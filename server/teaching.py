@@ -2,6 +2,9 @@
 
 The robot keeps a database of panoramic views of the live map, taken at poses it does not
 know (:class:`ViewDatabase`, built once and stored, so that a restarted server reuses it).
+The views are laid out as in the teaching experiment, doorways, corridor junctions and the
+views ahead along the corridors first (:func:`load_or_build_views`; the views ahead cost
+about 15 s of pose differences when a database is first built).
 A :class:`~server.teach_controller.TeachController` drives the live robot: at every
 decision it finds the feasible stored views of the live panorama (the *active fields* of the
 state) and chooses a target among them by epsilon-rejection with the task's values
@@ -31,9 +34,11 @@ Nothing here calls viser.
 
 from __future__ import annotations
 
+import hashlib
 import logging
 import math
 import threading
+import time
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass
@@ -43,8 +48,9 @@ import numpy as np
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
-from core.views.capture import capture_grid, stored_view_layout
-from core.views.posediff import extract_features
+from core.views.capture import CaptureSet, capture_grid, stored_view_layout
+from core.views.estimates import CaptureEstimates
+from core.views.posediff import ESTIMATOR_VERSION, extract_features
 from core.views.scan import StoredViewIndex
 from core.views.td import td_update
 from core.views.values import init_values
@@ -91,6 +97,11 @@ class TeachConfig:
     n_views: int = 43  # stored views, as in the paper
     capture_seed: int = 0  # draws the capture grid's headings
     views_seed: int = 1  # draws the first stored view when the map has no doorway or junction
+    # store the views ahead along the corridors (core.views.ahead), as the teaching experiment
+    # does: there, on the built-in map, they let some sequence of feasible targets reach the
+    # rooms from 0.82-0.92 of the poses instead of 0.28-0.41; they cost about 15 s of pose
+    # differences when a database is first built
+    views_ahead: bool = True
     init_seed: int = 0  # a task's first values: U(-1e-7, 1e-7) from [init_seed, task id]
     alpha: float = 0.9  # TD learning rate (kept fixed live: the teacher sets the pace)
     gamma: float = 0.9  # discount
@@ -172,18 +183,18 @@ def load_or_build_views(
 
     Capturing renders a panorama at every grid pose (about a second on the built-in map);
     the stored views are those of :func:`core.views.capture.stored_view_layout` (doorways
-    and corridor junctions, the rest spread by travel distance; fixed seeds), as in the
-    teaching experiment but without its views ahead (:mod:`core.views.ahead`), whose
-    3,500 pose differences would hold up the first start by about 15 s.
+    and corridor junctions, with ``config.views_ahead`` the views ahead along the corridors
+    (:mod:`core.views.ahead`), the rest spread by travel distance; fixed seeds), as in the
+    teaching experiment. The views ahead take about 15 s of pose differences on the
+    built-in map, paid once per database (a restart reads the stored views back) and once
+    per process (:func:`view_layout` keeps the layout in memory).
     """
     with transaction(sessions) as session:
         rows = list_stored_views(session=session, map_id=map_id)
         stored = [(r.id, r.true_pose, r.panorama_grey) for r in rows]
     if not stored:
         capture = capture_grid(world, np.random.default_rng(config.capture_seed))
-        n_views = min(config.n_views, len(capture))
-        chosen = stored_view_layout(world, capture, n_views,
-                                    np.random.default_rng(config.views_seed))  # fmt: skip
+        chosen = view_layout(world, capture, config)
         try:
             with transaction(sessions) as session:
                 rows = add_stored_views(session=session, map_id=map_id,
@@ -197,6 +208,69 @@ def load_or_build_views(
     poses = np.array([s[1] for s in stored], dtype=np.float64).reshape(-1, 3)
     index = StoredViewIndex.build([extract_features(s[2]) for s in stored])
     return ViewDatabase(ids, poses, index)
+
+
+_LAYOUTS: dict[tuple[str, str, int, int, bool, str], tuple[int, ...]] = {}
+"""The memo of :func:`view_layout`: key -> the chosen capture indices (immutable)."""
+
+
+def view_layout(world: World, capture: CaptureSet, config: TeachConfig) -> np.ndarray:
+    """(V,) int64 capture indices of the live map's stored views, in the order chosen.
+
+    :func:`core.views.capture.stored_view_layout` of ``min(config.n_views, len(capture))``
+    views, the first drawn from ``default_rng(config.views_seed)`` where the map has no
+    doorway or junction, with the views ahead (from :class:`CaptureEstimates` of
+    ``capture``) when ``config.views_ahead``.
+
+    The layout is memoised for the life of the process, because every fresh database
+    (every test that starts an app) would otherwise pay the views ahead again. The memo's
+    key is what decides the layout: a digest of the map (:func:`map_digest`), a digest of
+    the capture poses (the lattice and the headings drawn from ``config.capture_seed``;
+    the panoramas follow from map and poses), ``views_seed``, the number of views,
+    ``views_ahead`` and, with them, :data:`core.views.posediff.ESTIMATOR_VERSION`. It holds
+    the indices as a tuple and every call returns a new array, so no caller can change it.
+    Two threads that miss at once both compute the same layout; the second one stored wins.
+
+    Args:
+        world: the live map.
+        capture: its capture grid, ``capture_grid(world, default_rng(config.capture_seed))``.
+        config: ``n_views``, ``views_seed`` and ``views_ahead`` are read.
+    """
+    n_views = min(config.n_views, len(capture))
+    poses = hashlib.sha256(np.ascontiguousarray(capture.poses, dtype=np.float64).tobytes())
+    version = ESTIMATOR_VERSION if config.views_ahead else ""
+    key = (map_digest(world), poses.hexdigest(), config.views_seed, n_views,
+           config.views_ahead, version)  # fmt: skip
+    chosen = _LAYOUTS.get(key)
+    if chosen is None:
+        log.info("laying out %d stored views of map %r (views ahead: %s; about 15 s with them)",
+                 n_views, world.name, config.views_ahead)  # fmt: skip
+        start = time.perf_counter()
+        estimate = CaptureEstimates(capture) if config.views_ahead else None
+        layout = stored_view_layout(world, capture, n_views,
+                                    np.random.default_rng(config.views_seed), estimate)  # fmt: skip
+        chosen = tuple(int(i) for i in layout)
+        _LAYOUTS[key] = chosen
+        log.info("laid out %d stored views in %.1f s", n_views, time.perf_counter() - start)
+    else:
+        log.info("%d stored views of map %r laid out as before in this process",
+                 n_views, world.name)  # fmt: skip
+    return np.array(chosen, dtype=np.int64)
+
+
+def map_digest(world: World) -> str:
+    """sha256 (hex) of what defines the map: name, walls, doors, rooms, trash cans (and
+    where they stand), starts, wall height and topological nodes.
+
+    Not ``world.source_json``: a world built from a dict has none, and
+    :meth:`~core.world.model.World.with_trash_can_at` keeps its map's text.
+    """
+    digest = hashlib.sha256(repr((world.name, world.walls, world.doors, world.rooms,
+                                  world.trash_cans, world.starts,
+                                  world.wall_height)).encode())  # fmt: skip
+    for array in (world.nodes.xy, world.nodes.neighbors):
+        digest.update(np.ascontiguousarray(array).tobytes())
+    return digest.hexdigest()
 
 
 class TeachingService:

@@ -56,3 +56,16 @@ def test_the_layering_check_sees_a_forbidden_import(tmp_path):
     bad = tmp_path / "bad.py"
     bad.write_text("import numpy\nfrom sqlalchemy.orm import Session\nfrom . import sibling\n")
     assert imported_modules(bad) == {"numpy", "sqlalchemy"}
+
+
+def test_only_the_cli_imports_the_experiments():
+    """The live app takes what it shares with the experiments from core.views, so that an
+    experiment's module can change without changing the app."""
+    users = []
+    for path in sorted((ROOT / "server").rglob("*.py")):
+        tree = ast.parse(path.read_text(encoding="utf-8"), filename=str(path))
+        names = [a.name for n in ast.walk(tree) if isinstance(n, ast.Import) for a in n.names]
+        names += [n.module for n in ast.walk(tree) if isinstance(n, ast.ImportFrom) and n.module]
+        if any(m == "core.experiments" or m.startswith("core.experiments.") for m in names):
+            users.append(str(path.relative_to(ROOT)))
+    assert users == ["server/cli.py"]

@@ -1,4 +1,5 @@
-"""Teaching over HTTP: tasks, rewards (and their error paths), undo, views, restarts.
+"""Teaching over HTTP: tasks, rewards (and their error paths), undo, views, restarts, and
+the live view database's layout (with the views ahead, memoised per process).
 
 The live session is not started (``start_sim=False``): it steps only when a test says so.
 Where a test needs known active fields it installs a stub in place of the controller
@@ -7,17 +8,34 @@ Where a test needs known active fields it installs a stub in place of the contro
 
 from __future__ import annotations
 
-from collections.abc import Iterator
+from collections.abc import Callable, Iterator
 from pathlib import Path
 
 import numpy as np
 import pytest
 from fastapi.testclient import TestClient
+from sqlalchemy import Engine
 
+import server.teaching as server_teaching
+from core.views.capture import CaptureSet, capture_grid, stored_view_layout
+from core.views.estimates import CaptureEstimates
+from core.views.posediff import PoseDiff
+from core.world import load_world
+from core.world.model import World
 from server.app import create_app
 from server.settings import Settings
 from server.teach_controller import lag_steps
-from server.teaching import EXTRAS_KEY, MODE, TeachingService
+from server.teaching import (
+    EXTRAS_KEY,
+    MODE,
+    TeachConfig,
+    TeachingService,
+    map_digest,
+    view_layout,
+)
+from storage.db import make_engine, session_factory, transaction
+from storage.migrate import upgrade
+from storage.repositories import get_or_create_map
 
 TASK = "Room A"
 URL_TASK = "Room%20A"
@@ -380,3 +398,109 @@ def test_the_controller_does_not_go_back_to_a_target_it_abandoned(
     assert second is not None and second != first
     assert controller.memory.cooldown[0, first] == ABANDON_STEPS - 1
     assert decide_afresh() not in (first, None)
+
+
+# ---------------------------------------------------------------- the view database
+
+
+@pytest.fixture
+def service_on(tmp_path: Path) -> Iterator[Callable[[str, TeachConfig], TeachingService]]:
+    """``service_on(name, config)``: a teaching service on a fresh SQLite database
+    ``tmp_path/name`` of the built-in map (no live session); engines disposed afterwards."""
+    engines: list[Engine] = []
+
+    def make(name: str, config: TeachConfig) -> TeachingService:
+        engine = make_engine(f"sqlite:///{tmp_path / name}")
+        engines.append(engine)
+        upgrade(engine)
+        sessions = session_factory(engine)
+        world = load_world()
+        with transaction(sessions) as session:
+            map_id = get_or_create_map(session=session, name=world.name,
+                                       map_json=world.source_json).id  # fmt: skip
+        return TeachingService(sessions, map_id, world, config=config)
+
+    yield make
+    for engine in engines:
+        engine.dispose()
+
+
+def _plain_layout(world: World, capture: CaptureSet, config: TeachConfig) -> np.ndarray:
+    return stored_view_layout(world, capture, config.n_views,
+                              np.random.default_rng(config.views_seed))  # fmt: skip
+
+
+def test_the_live_view_database_has_the_views_ahead(
+    client: TestClient, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    """The app's 43 views are the teaching experiment's layout with the views ahead."""
+    made: list[CaptureEstimates] = []
+
+    class Recorded(CaptureEstimates):  # keeps the app's pose differences for the check
+        def __init__(self, capture: CaptureSet) -> None:
+            super().__init__(capture)
+            made.append(self)
+
+    monkeypatch.setattr(server_teaching, "CaptureEstimates", Recorded)
+    teaching = teaching_of(client)
+    config, world = teaching.config, teaching.world
+    assert config.views_ahead
+    views = teaching.views()
+    capture = capture_grid(world, np.random.default_rng(config.capture_seed))
+    # the app's estimates where it laid the views out itself, fresh ones where this process
+    # had laid them out before (the memo): the same pose differences, ~15 s fewer
+    estimate = made[0] if made else CaptureEstimates(capture)
+    np.testing.assert_array_equal(estimate.capture.panoramas, capture.panoramas)
+    ahead = stored_view_layout(world, capture, 43, np.random.default_rng(config.views_seed),
+                               estimate)  # fmt: skip
+    plain = _plain_layout(world, capture, config)
+    np.testing.assert_array_equal(views.poses, capture.poses[ahead])
+    assert len(client.get("/api/views").json()["items"]) == 43
+    # the views ahead push out some of the views spread by distance alone
+    assert len(set(ahead.tolist()) - set(plain.tolist())) >= 3
+
+
+def test_without_views_ahead_the_old_layout_is_stored(service_on) -> None:
+    config = TeachConfig(views_ahead=False)
+    teaching = service_on("plain.sqlite", config)
+    capture = capture_grid(teaching.world, np.random.default_rng(config.capture_seed))
+    plain = _plain_layout(teaching.world, capture, config)
+    np.testing.assert_array_equal(teaching.views().poses, capture.poses[plain])
+
+
+def test_the_layout_is_memoised_per_process(service_on, monkeypatch: pytest.MonkeyPatch) -> None:
+    """A second fresh database reuses the layout; another key computes afresh."""
+    memo: dict = {}
+    calls: list[object] = []
+
+    def counted(*args, **kwargs) -> np.ndarray:
+        calls.append(args[4] if len(args) > 4 else kwargs.get("estimate"))
+        return stored_view_layout(*args, **kwargs)
+
+    monkeypatch.setattr(server_teaching, "_LAYOUTS", memo)
+    monkeypatch.setattr(server_teaching, "stored_view_layout", counted)
+    config = TeachConfig(views_ahead=False)
+    first = service_on("first.sqlite", config).views()
+    second = service_on("second.sqlite", config).views()
+    assert len(calls) == 1 and calls[0] is None and len(memo) == 1
+    np.testing.assert_array_equal(second.poses, first.poses)
+    world = load_world()
+    capture = capture_grid(world, np.random.default_rng(config.capture_seed))
+    chosen = view_layout(world, capture, config)
+    np.testing.assert_array_equal(capture.poses[chosen], first.poses)
+    chosen[:] = 0  # the caller's copy: the memo keeps its own
+    np.testing.assert_array_equal(capture.poses[view_layout(world, capture, config)], first.poses)
+    assert len(calls) == 1
+    assert len(view_layout(world, capture, TeachConfig(n_views=40, views_ahead=False))) == 40
+    assert len(calls) == 2 and len(memo) == 2
+
+    def nothing_feasible(s: int, v: int) -> PoseDiff:  # no view ahead, and fast
+        return PoseDiff(0.0, 0.0, 1, 1, 1.0, 0.0, False, False, 10.0)
+
+    monkeypatch.setattr(server_teaching, "CaptureEstimates", lambda capture: nothing_feasible)
+    ahead = view_layout(world, capture, TeachConfig(views_ahead=True))
+    assert len(calls) == 3 and calls[2] is nothing_feasible and len(memo) == 3
+    np.testing.assert_array_equal(ahead, _plain_layout(world, capture, config))
+    moved = world.with_trash_can_at(next(p for p in world.trash_can().positions
+                                         if p != world.trash_can().position))  # fmt: skip
+    assert map_digest(moved) != map_digest(world) == map_digest(load_world())

@@ -31,13 +31,8 @@ from core.views.capture import (
     choose_stored_views,
     stored_view_layout,
 )
-from core.views.posediff import (
-    ESTIMATOR_VERSION,
-    PanoramaFeatures,
-    PoseDiff,
-    extract_features,
-    pose_difference,
-)
+from core.views.estimates import CaptureEstimates
+from core.views.posediff import ESTIMATOR_VERSION, PoseDiff
 from core.views.td import TDParams
 from core.views.teacher import EmulatedTeacher
 from core.views.training import build_view_world, destination_mask, greedy_success, train_task
@@ -54,32 +49,6 @@ N_VIEWS = 43
 
 def _log(msg: str) -> None:
     print(f"[teach] {msg}", file=sys.stderr, flush=True)
-
-
-class CaptureEstimates:
-    """Pose differences between capture poses, each pair and each panorama's features
-    computed once: the views ahead of the layout and the cache of estimates share them.
-
-    ``estimates(s, v)`` is the pose difference of the panorama at capture pose ``v`` seen
-    from capture pose ``s`` (:func:`~core.views.posediff.pose_difference`).
-    """
-
-    def __init__(self, capture: CaptureSet) -> None:
-        self.capture = capture
-        self._features: dict[int, PanoramaFeatures] = {}
-        self._pairs: dict[tuple[int, int], PoseDiff] = {}
-
-    def features(self, i: int) -> PanoramaFeatures:
-        """The features of capture pose ``i``'s panorama."""
-        if i not in self._features:
-            self._features[i] = extract_features(self.capture.panoramas[i])
-        return self._features[i]
-
-    def __call__(self, s: int, v: int) -> PoseDiff:
-        key = (int(s), int(v))
-        if key not in self._pairs:
-            self._pairs[key] = pose_difference(self.features(key[1]), self.features(key[0]))
-        return self._pairs[key]
 
 
 def experiment_capture(map_path: str | None, seed: int) -> tuple[World, CaptureSet]:

@@ -179,7 +179,7 @@ class SceneAdapter:
             )
         self.navigation = NavigationPanels(server, self.live, self.world_nodes, self._detector)
         if self._teaching is not None:
-            try:  # the first start builds the view database (about a second)
+            try:  # the first start builds the view database (about 15 s, once per database)
                 self.teach = TeachPanel(server, self._teaching)
             except Exception:  # the rest of the scene works without it
                 log.exception("the Teach panel failed to start")
