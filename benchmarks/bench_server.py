@@ -63,8 +63,7 @@ def running_server(viser: bool) -> Iterator[str]:
         port = free_port()
         settings = Settings(db_url=f"sqlite:///{Path(tmp) / 'bench.sqlite'}", viser=viser,
                             rate_hz=10.0, port=port)  # fmt: skip
-        # the default start timeout: with viser, a new database lays out its stored views
-        with serve_in_thread(create_app(settings), port) as url:
+        with serve_in_thread(create_app(settings), port, start_timeout_s=30.0) as url:
             yield url
 
 

@@ -98,7 +98,7 @@ def run(repeats: int, steps: int = 100) -> dict[str, float | int]:
             again.dispose()
         try:
             with SceneAdapter(live, port=0, teaching=teaching) as scene:
-                panel = scene.teach
+                panel = scene.wait_teach()
                 assert panel is not None
                 panel.new_task.value = "Room A"
                 panel.create.value = True

@@ -130,7 +130,8 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     app.state.save_grid = partial(save_grid, sessions, map_id)
     live = app.state.live = LiveSession(world, seed=settings.seed, rate_hz=settings.rate_hz)
     # Teaching: the view database is built lazily, on first use (about 15 s for a new database,
-    # most of it the layout's views ahead; afterwards read back from the database).
+    # most of it the layout's views ahead; afterwards read back from the database). The scene
+    # builds it beside the app's startup (SceneAdapter._start_teach).
     app.state.teaching = TeachingService(sessions, map_id, world, live)
     runner = app.state.jobs = JobRunner(sessions)
     scene = None

@@ -21,12 +21,9 @@ def free_port() -> int:
 
 
 @contextmanager
-def serve_in_thread(app: Any, port: int, *, start_timeout_s: float = 180.0) -> Iterator[str]:
+def serve_in_thread(app: Any, port: int, *, start_timeout_s: float = 60.0) -> Iterator[str]:
     """Run the ASGI ``app`` under uvicorn at 127.0.0.1:``port`` on a daemon thread; yield
     its base URL, and stop it (graceful shutdown within 3 s) on leaving.
-
-    The default timeout leaves room for a new database's first start, whose scene lays out
-    the view database with its views ahead (about 15 s, over a minute on a busy machine).
 
     Raises:
         RuntimeError: the server did not start within ``start_timeout_s`` seconds.

@@ -307,6 +307,10 @@ class TeachingService:
 
     # ------------------------------------------------------------------ views and tasks
 
+    def views_ready(self) -> bool:
+        """Whether :meth:`views` returns at once (the view database is loaded)."""
+        return self._views is not None
+
     def views(self) -> ViewDatabase:
         """The view database (built on first use, seconds; stored for the next start)."""
         views = self._views

@@ -7,6 +7,7 @@ session is not started, so the commands the panel queues run at once.
 from __future__ import annotations
 
 import dataclasses
+import threading
 from collections.abc import Iterator
 from pathlib import Path
 
@@ -67,7 +68,7 @@ def test_value_colours_are_grey_at_zero_and_green_or_red_at_the_extremes() -> No
 
 
 def test_create_a_task_and_reward_recolours_its_squares(scene: SceneAdapter) -> None:
-    panel = scene.teach
+    panel = scene.wait_teach()
     assert panel is not None and panel.squares is None
     assert panel.task.value == NO_TASK
     press(panel.reward)
@@ -103,7 +104,7 @@ def test_create_a_task_and_reward_recolours_its_squares(scene: SceneAdapter) -> 
 
 
 def test_start_and_stop_drive_the_live_robot(scene: SceneAdapter) -> None:
-    panel = scene.teach
+    panel = scene.wait_teach()
     panel.new_task.value = "Room B"
     press(panel.create)
     press(panel.start)
@@ -114,7 +115,7 @@ def test_start_and_stop_drive_the_live_robot(scene: SceneAdapter) -> None:
 
 
 def test_navigate_stop_says_teaching_drives_and_leaves_it_running(scene: SceneAdapter) -> None:
-    panel = scene.teach
+    panel = scene.wait_teach()
     panel.new_task.value = "Room B"
     press(panel.create)
     press(panel.start)
@@ -126,7 +127,7 @@ def test_navigate_stop_says_teaching_drives_and_leaves_it_running(scene: SceneAd
 
 
 def test_feasible_views_and_the_target_are_highlighted(scene: SceneAdapter) -> None:
-    panel = scene.teach
+    panel = scene.wait_teach()
     ids = panel.view_ids
     state = dataclasses.replace(
         scene.live.snapshot(),
@@ -141,3 +142,36 @@ def test_feasible_views_and_the_target_are_highlighted(scene: SceneAdapter) -> N
     np.testing.assert_allclose(panel.target.position[:2], panel.poses[9, :2])
     scene.render(dataclasses.replace(state, mode="manual"))
     assert not panel.feasible.visible and not panel.target.visible
+
+
+class GatedTeaching(TeachingService):
+    """The real service whose view database is held back until ``gate`` is set."""
+
+    def __init__(self, *args, gate: threading.Event, **kwargs) -> None:
+        super().__init__(*args, **kwargs)
+        self.gate = gate
+
+    def views(self):
+        assert self.gate.wait(120), "the test never opened the gate"
+        return super().views()
+
+
+def test_the_scene_runs_while_a_new_view_database_is_prepared(world, engine: Engine) -> None:
+    sessions = session_factory(engine)
+    with transaction(sessions) as session:
+        map_id = get_or_create_map(session=session, name=world.name, map_json=world.source_json).id
+    live = LiveSession(world, seed=0)
+    gate = threading.Event()
+    teaching = GatedTeaching(sessions, map_id, world, live, gate=gate)
+    with SceneAdapter(live, port=0, teaching=teaching) as adapter:
+        # start() has returned and the scene draws, though no view is stored yet
+        assert adapter.teach is None and not teaching.views_ready()
+        assert "Preparing the view database" in adapter.teach_waiting.content
+        adapter.render(live.snapshot())
+        assert adapter.robot is not None
+        with pytest.raises(TimeoutError, match="not built within 0.1 s"):
+            adapter.wait_teach(timeout_s=0.1)
+        gate.set()
+        panel = adapter.wait_teach()
+        assert panel is adapter.teach and adapter.teach_waiting is None
+        assert len(panel.view_ids) == 43 and teaching.views_ready()

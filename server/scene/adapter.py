@@ -94,6 +94,8 @@ class SceneAdapter:
         self._get_detector_id = get_detector_id
         self._teaching = teaching  # the Teach folder's service (server.teaching)
         self.teach: TeachPanel | None = None
+        self._teach_done = threading.Event()  # the Teach panel is built, or failed to be
+        self.teach_waiting: Any = None  # the Teach folder's note while the views are prepared
         self._start_job = start_job
         self._job_status = job_status
         self._promote = promote
@@ -178,11 +180,11 @@ class SceneAdapter:
                 get_detector_id=self._get_detector_id,
             )
         self.navigation = NavigationPanels(server, self.live, self.world_nodes, self._detector)
-        if self._teaching is not None:
-            try:  # the first start builds the view database (about 15 s, once per database)
-                self.teach = TeachPanel(server, self._teaching)
-            except Exception:  # the rest of the scene works without it
-                log.exception("the Teach panel failed to start")
+        if self._teaching is not None:  # built beside the scene: see _start_teach
+            self._teach_done.clear()
+            threading.Thread(
+                target=self._start_teach, args=(server,), name="pavlov-teach-panel", daemon=True
+            ).start()
         self._prediction_key = None
         self.render(self.live.snapshot())
         self.update_prediction(force=True)
@@ -192,6 +194,52 @@ class SceneAdapter:
         if not self._listening:  # LiveSession has no remove_listener: register once
             self.live.add_listener(self._on_state)
             self._listening = True
+
+    def _start_teach(self, server: viser.ViserServer) -> None:
+        """Build the Teach panel once the view database is ready, on its own thread.
+
+        A new database lays out its stored views first (about 15 s on the built-in map,
+        once per database: :func:`server.teaching.load_or_build_views`); meanwhile the rest
+        of the scene and the API run, and a Teach folder says what is being prepared.
+        """
+        teaching = self._teaching
+        folder = None
+        try:
+            if not teaching.views_ready():
+                folder = server.gui.add_folder("Teach")
+                with folder:
+                    self.teach_waiting = server.gui.add_markdown(
+                        "Preparing the view database: a new database captures the map and "
+                        "lays out its stored views first (about 15 s, once)."
+                    )
+            teaching.views()
+            if not self._stopping.is_set():
+                self.teach = TeachPanel(server, teaching)
+        except Exception:  # the rest of the scene works without it
+            log.exception("the Teach panel failed to start")
+            if self.teach_waiting is not None:
+                self.teach_waiting.content = "The Teach panel failed to start: see the log."
+                folder = None  # keep saying so
+        finally:
+            if folder is not None:
+                folder.remove()
+                self.teach_waiting = None
+            self._teach_done.set()
+
+    def wait_teach(self, timeout_s: float = 300.0) -> TeachPanel:
+        """The Teach panel, once built (see :meth:`_start_teach`).
+
+        Raises:
+            RuntimeError: there is no teaching service, or the panel failed to start.
+            TimeoutError: it was not built within ``timeout_s`` seconds.
+        """
+        if self._teaching is None:
+            raise RuntimeError("this scene has no teaching service")
+        if not self._teach_done.wait(timeout_s):
+            raise TimeoutError(f"the Teach panel was not built within {timeout_s:g} s")
+        if self.teach is None:
+            raise RuntimeError("the Teach panel failed to start (see the log)")
+        return self.teach
 
     def __enter__(self) -> SceneAdapter:
         """``with SceneAdapter(...) as scene:`` starts it and stops it on the way out."""
