@@ -71,7 +71,7 @@ def experiment_layout(
 
     With ``doorway_views``, :func:`~core.views.capture.stored_view_layout` (doorways and
     corridor junctions first; with ``estimate``, the views ahead along the corridors,
-    :mod:`core.views.ahead`, about 15 s of pose differences on the built-in map; the rest
+    :mod:`core.views.ahead`, 15-40 s of pose differences on the built-in map; the rest
     spread by travel distance, corridors denser); without, farthest-point sampling over
     straight-line distance from a first view drawn from ``[seed, 1]``.
     """
@@ -287,7 +287,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         default=True,
         help="with --doorway-views, also store the views ahead that let the robot go both "
         "ways along every corridor, found by the panoramas' pose differences "
-        "(core.views.ahead; about 15 s)",
+        "(core.views.ahead; 15-40 s)",
     )
     ap.add_argument(
         "--views",

@@ -198,7 +198,7 @@ class SceneAdapter:
     def _start_teach(self, server: viser.ViserServer) -> None:
         """Build the Teach panel once the view database is ready, on its own thread.
 
-        A new database lays out its stored views first (about 15 s on the built-in map,
+        A new database lays out its stored views first (15-40 s on the built-in map,
         once per database: :func:`server.teaching.load_or_build_views`); meanwhile the rest
         of the scene and the API run, and a Teach folder says what is being prepared.
         """
@@ -210,7 +210,7 @@ class SceneAdapter:
                 with folder:
                     self.teach_waiting = server.gui.add_markdown(
                         "Preparing the view database: a new database captures the map and "
-                        "lays out its stored views first (about 15 s, once)."
+                        "lays out its stored views first (15-40 s, once)."
                     )
             teaching.views()
             if not self._stopping.is_set():
