@@ -80,8 +80,10 @@ def _wait_for_scene(frame, timeout_ms: int) -> None:
 
 
 @contextlib.contextmanager
-def chromium_page(tmp_path: Path) -> Iterator[Any]:
-    """A page in Debian's Chromium (headless, fresh profile, 1440x900), closed afterwards."""
+def chromium_page(tmp_path: Path, size: tuple[int, int] = (960, 600)) -> Iterator[Any]:
+    """A page in Debian's Chromium (headless, fresh profile, ``size`` pixels), closed
+    afterwards. SwiftShader's time per frame grows with the pixels, and every click waits
+    for a frame: 960x600 is about half the time of the documentation's 1440x900."""
     from playwright.sync_api import sync_playwright
 
     with sync_playwright() as playwright:
@@ -90,8 +92,11 @@ def chromium_page(tmp_path: Path) -> Iterator[Any]:
             executable_path=str(CHROMIUM),
             headless=True,
             args=CHROMIUM_ARGS,
-            viewport={"width": 1440, "height": 900},
+            viewport={"width": size[0], "height": size[1]},
         )
+        # SwiftShader draws about a frame a second, slower while the app is busy: a click
+        # waits for the page to take its input, which can take longer than Playwright's 30 s
+        context.set_default_timeout(SCENE_TIMEOUT_MS)
         try:
             yield context.pages[0] if context.pages else context.new_page()
         finally:
@@ -119,7 +124,8 @@ def test_label_the_live_grid_in_the_browser(app_url: str, tmp_path: Path) -> Non
     from playwright.sync_api import expect
 
     chosen = {"front": "door", "left": "wall", "back": "opening", "right": "undefined"}
-    with chromium_page(tmp_path) as page:
+    update = os.environ.get("PAVLOV_UPDATE_SCREENSHOT") == "1"
+    with chromium_page(tmp_path, (1440, 900) if update else (960, 600)) as page:
         scene, viser_frame = open_scene(page, app_url, "Capture")
         capture = scene.get_by_role("button", name="Capture")
         expect(page.locator("#health")).to_have_text("live", timeout=10_000)
@@ -145,7 +151,6 @@ def test_label_the_live_grid_in_the_browser(app_url: str, tmp_path: Path) -> Non
         )
         _dismiss_software_rendering_notice(scene)
         _wait_for_scene(viser_frame, SCENE_TIMEOUT_MS)
-        update = os.environ.get("PAVLOV_UPDATE_SCREENSHOT") == "1"
         shot = DOCS_SCREENSHOT if update else tmp_path / "screenshot.png"
         page.screenshot(path=str(shot))
         assert shot.stat().st_size > 10_000  # a drawn page, not an empty one
