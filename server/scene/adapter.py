@@ -182,9 +182,18 @@ class SceneAdapter:
         self.navigation = NavigationPanels(server, self.live, self.world_nodes, self._detector)
         if self._teaching is not None:  # built beside the scene: see _start_teach
             self._teach_done.clear()
+            folder = None
+            if not self._teaching.views_ready():
+                folder = server.gui.add_folder("Teach")
+                with folder:
+                    self.teach_waiting = server.gui.add_markdown(
+                        "Preparing the view database: a new database captures the map and "
+                        "lays out its stored views first (15-40 s, once)."
+                    )
             threading.Thread(
-                target=self._start_teach, args=(server,), name="pavlov-teach-panel", daemon=True
-            ).start()
+                target=self._start_teach, args=(server, folder), name="pavlov-teach-panel",
+                daemon=True,
+            ).start()  # fmt: skip
         self._prediction_key = None
         self.render(self.live.snapshot())
         self.update_prediction(force=True)
@@ -195,26 +204,21 @@ class SceneAdapter:
             self.live.add_listener(self._on_state)
             self._listening = True
 
-    def _start_teach(self, server: viser.ViserServer) -> None:
+    def _start_teach(self, server: viser.ViserServer, folder: Any) -> None:
         """Build the Teach panel once the view database is ready, on its own thread.
 
         A new database lays out its stored views first (15-40 s on the built-in map,
         once per database: :func:`server.teaching.load_or_build_views`); meanwhile the rest
-        of the scene and the API run, and a Teach folder says what is being prepared.
+        of the scene and the API run, and the Teach ``folder`` that :meth:`start` made says
+        what is being prepared (None when the views were ready). It is removed once the
+        panel is built.
         """
         teaching = self._teaching
-        folder = None
         try:
-            if not teaching.views_ready():
-                folder = server.gui.add_folder("Teach")
-                with folder:
-                    self.teach_waiting = server.gui.add_markdown(
-                        "Preparing the view database: a new database captures the map and "
-                        "lays out its stored views first (15-40 s, once)."
-                    )
             teaching.views()
             if not self._stopping.is_set():
-                self.teach = TeachPanel(server, teaching)
+                with self._render_lock:  # not in the middle of a frame
+                    self.teach = TeachPanel(server, teaching)
         except Exception:  # the rest of the scene works without it
             log.exception("the Teach panel failed to start")
             if self.teach_waiting is not None:
