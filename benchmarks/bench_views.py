@@ -6,8 +6,12 @@ Usage::
     python benchmarks/bench_views.py --json   # one JSON object
 
 Figures are medians (time.perf_counter); the machine is noisy (10-40% run to run).
-``feasible_scan_ms_*`` include extracting the current panorama's features (ORB) and the
-signature filter plus verifying the ``top_k`` best candidates. ``reward_to_scene_ms`` is
+``feasible_scan_ms_*`` include extracting the current panorama's features (ORB), ranking the
+stored views by their bags of visual words (``rank_ms_*``: the current panorama's words and
+one (V, W) product) and verifying the :data:`~core.views.scan.TOP_K` best candidates with the
+full pose difference; ``feasible_scan_ms_43_exhaustive`` verifies all 43 without ranking (what
+the live app does by default). ``build_index_s_1000`` draws the vocabulary and computes the
+1,000 views' vectors. ``reward_to_scene_ms`` is
 :mod:`bench_teach`'s figure (the live teaching service and viser scene on a temporary SQLite
 database: from a Reward click to the recoloured squares being sent).
 
@@ -62,8 +66,12 @@ def run() -> dict[str, float]:
     query = extract_features(query_pano)
     pair_ms = _median_ms(lambda: pose_difference(feats[0], query), 200)
     extract_ms = _median_ms(lambda: extract_features(query_pano), 50)
-    idx43 = StoredViewIndex.build(feats[:43])
-    idx1000 = StoredViewIndex.build(feats)
+    idx43 = StoredViewIndex.build(feats[:43], np.random.default_rng(2))
+    start = time.perf_counter()
+    idx1000 = StoredViewIndex.build(feats, np.random.default_rng(2))
+    build_1000_s = time.perf_counter() - start
+    rank43 = _median_ms(lambda: idx43.ranking(query), 50)
+    rank1000 = _median_ms(lambda: idx1000.ranking(query), 50)
     scan43 = _median_ms(lambda: scan(extract_features(query_pano), idx43), 50)
     scan1000 = _median_ms(lambda: scan(extract_features(query_pano), idx1000), 50)
     scan43_all = _median_ms(lambda: scan(extract_features(query_pano), idx43, top_k=43), 20)
@@ -82,6 +90,9 @@ def run() -> dict[str, float]:
     return {
         "pose_diff_ms": pair_ms,
         "extract_features_ms": extract_ms,
+        "rank_ms_43": rank43,
+        "rank_ms_1000": rank1000,
+        "build_index_s_1000": build_1000_s,
         "feasible_scan_ms_43": scan43,
         "feasible_scan_ms_43_exhaustive": scan43_all,
         "feasible_scan_ms_1000": scan1000,

@@ -109,6 +109,7 @@ class TeachConfig:
     decay: float = 0.95  # epsilon is multiplied by this every `epoch_decisions` decisions
     epoch_decisions: int = 100
     top_k: int | None = None  # stored views verified per scan (None: all, ~120 ms for 43)
+    vocabulary_seed: int = 0  # draws the scan's visual words from the stored views
     scan_lag_s: float = 0.2  # a decision applies this long (sim time) after its panorama
     step_m: float = 0.5  # the fixed step towards the target, metres of odometry
     max_decision_steps: int = 40  # simulator steps before deciding again anyway
@@ -206,7 +207,8 @@ def load_or_build_views(
         log.info("stored %d views for map %d", len(stored), map_id)
     ids = np.array([s[0] for s in stored], dtype=np.int64)
     poses = np.array([s[1] for s in stored], dtype=np.float64).reshape(-1, 3)
-    index = StoredViewIndex.build([extract_features(s[2]) for s in stored])
+    index = StoredViewIndex.build([extract_features(s[2]) for s in stored],
+                                  np.random.default_rng(config.vocabulary_seed))  # fmt: skip
     return ViewDatabase(ids, poses, index)
 
 

@@ -60,7 +60,7 @@ def test_direction_error_nearby_poses(world):
 
 def test_scan_and_cache_roundtrip(world, tmp_path):
     feats = [_feat(world, (x, 4.0, 0.0)) for x in (6.0, 12.0, 20.0, 28.0)]
-    idx = StoredViewIndex.build(feats)
+    idx = StoredViewIndex.build(feats, np.random.default_rng(0))
     found = scan(_feat(world, (12.0, 4.0, 1.0)), idx, top_k=2)
     assert 1 in found
     cache = MemoryPoseDiffCache()
@@ -159,7 +159,7 @@ def test_scan_equals_pose_difference_on_its_candidates(world):
     """The early exit in scan changes nothing: the same feasible views and estimates as
     pose_difference on the top_k candidates, and as checking every view with top_k = all."""
     views = _rendered_features(world, 40, seed=7)
-    index = StoredViewIndex.build(views)
+    index = StoredViewIndex.build(views, np.random.default_rng(0))
     rng = np.random.default_rng(8)
     xy = np.asarray(world.nodes.xy)
     found_any = 0
@@ -170,7 +170,7 @@ def test_scan_equals_pose_difference_on_its_candidates(world):
         full = scan(current, index, top_k=len(views))
         assert set(full) == {k for k, d in every.items() if d.feasible}
         assert all(_same_estimate(full[k], every[k]) for k in full)
-        order = np.argsort(-(index.signatures @ current.signature), kind="stable")[:8]
+        order = index.ranking(current)[:8]
         top = scan(current, index, top_k=8)
         assert set(top) == {int(k) for k in order if every[int(k)].feasible}
         assert all(_same_estimate(top[k], every[k]) for k in top)

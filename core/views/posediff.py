@@ -50,10 +50,9 @@ only calibration used):
    :data:`AT_VIEW_DISTANCE` and the panoramas are near-identical too (along a corridor
    the outline fits best at no shift wherever the view is).
 
-Hamming distances come from one matrix product (:mod:`core.views.hamming`). A cheap
-rotation-invariant signature (the magnitudes of the first :data:`SIGNATURE_HARMONICS`
-Fourier coefficients of the column profiles) ranks the stored views for a scan; only the
-best few are verified with features (:func:`core.views.scan.scan`).
+Hamming distances come from one matrix product (:mod:`core.views.hamming`). A bag of
+visual words (:mod:`core.views.vocabulary`) ranks the stored views for a scan; only the
+best few are verified (:func:`core.views.scan.scan`).
 
 Frames: ``direction`` is the bearing of the stored view's position seen from the current
 pose, in the current robot frame (radians, CCW from the heading); ``rotation`` is the stored
@@ -108,7 +107,6 @@ __all__ = [
     "with_column_estimate",
 ]
 
-SIGNATURE_HARMONICS = 24
 PAD = 24
 """Columns copied from the other end before detecting features (the panorama wraps)."""
 
@@ -180,7 +178,6 @@ class PanoramaFeatures:
     Attributes:
         profile: (2, W) float32 zero-mean unit-norm column profiles (mean, std).
         profile_fft: (2, W // 2 + 1) complex64 their real FFTs.
-        signature: (2 * SIGNATURE_HARMONICS,) float32 rotation-invariant unit vector.
         columns: (F,) float64 feature columns (0..W, sub-pixel).
         rows: (F,) float64 feature row offsets below the horizon, pixels.
         descriptors: (F, 32) uint8 ORB descriptors.
@@ -196,7 +193,6 @@ class PanoramaFeatures:
 
     profile: np.ndarray
     profile_fft: np.ndarray
-    signature: np.ndarray
     columns: np.ndarray
     rows: np.ndarray
     descriptors: np.ndarray
@@ -280,12 +276,10 @@ def _profiles(panorama: np.ndarray) -> np.ndarray:
 
 
 def extract_features(panorama: np.ndarray) -> PanoramaFeatures:
-    """Profiles, signature and ORB features of a (120, 720) uint8 panorama (~3 ms)."""
+    """Profiles and ORB features of a (120, 720) uint8 panorama (~3 ms)."""
     panorama = np.ascontiguousarray(panorama, dtype=np.uint8)
     prof = _profiles(panorama)
     fft = np.fft.rfft(prof, axis=1).astype(np.complex64)
-    mag = np.abs(fft[:, 1 : SIGNATURE_HARMONICS + 1]).ravel().astype(np.float32)
-    mag /= np.linalg.norm(mag) + 1e-9
     padded = np.ascontiguousarray(np.hstack([panorama[:, -PAD:], panorama, panorama[:, :PAD]]))
     keypoints, desc = _orb().detectAndCompute(padded, None)
     if desc is None or not keypoints:
@@ -301,7 +295,7 @@ def extract_features(panorama: np.ndarray) -> PanoramaFeatures:
     rho = column_ranges(panorama)
     pts = outline_points(rho)
     return PanoramaFeatures(
-        prof.astype(np.float32), fft, mag, cols, rows, desc, bits, popcount, rho, pts,
+        prof.astype(np.float32), fft, cols, rows, desc, bits, popcount, rho, pts,
         _detail_fft(panorama), {"r": right}, column_features(panorama, rho),
     )
 

@@ -1,12 +1,13 @@
 """The scan: which stored views are feasible for the current panorama (paper's equation (2)).
 
-A cheap rotation-invariant signature (:attr:`core.views.posediff.PanoramaFeatures.signature`)
-ranks the stored views; only the best ``top_k`` are verified with the full pose difference
-(:mod:`core.views.posediff`).
+A bag of visual words (:mod:`core.views.vocabulary`) ranks the stored views by the distinctive
+ORB features they share with the current panorama; only the best ``top_k`` are verified with
+the full pose difference (:mod:`core.views.posediff`).
 """
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from dataclasses import dataclass
 
 import numpy as np
@@ -18,44 +19,62 @@ from core.views.posediff import (
     match_features,
     pose_from_matches,
 )
+from core.views.vocabulary import Vocabulary
 
-__all__ = ["StoredViewIndex", "scan"]
+__all__ = ["TOP_K", "StoredViewIndex", "scan"]
+
+TOP_K = 16
+"""Stored views verified by default. On the built-in map the 16 best-ranked of 43 hold 0.95
+of the feasible ones, the 8 best 0.83 (:mod:`core.views.vocabulary`)."""
 
 _NO_MATCHES = np.zeros(0, dtype=np.int64)
 
 
 @dataclass(frozen=True)
 class StoredViewIndex:
-    """The stored views' features, with their signatures stacked for a fast filter.
+    """The stored views' features, with their bag-of-words vectors stacked for a fast filter.
 
     Attributes:
         features: one :class:`PanoramaFeatures` per stored view.
-        signatures: (V, S) float32 unit signatures.
+        vocabulary: the words drawn from these views (:class:`Vocabulary`).
+        vectors: (V, W) float32 the views' unit bag-of-words vectors.
     """
 
     features: tuple[PanoramaFeatures, ...]
-    signatures: np.ndarray
+    vocabulary: Vocabulary
+    vectors: np.ndarray
 
     @classmethod
     def build(
-        cls, features: list[PanoramaFeatures] | tuple[PanoramaFeatures, ...]
+        cls, features: Sequence[PanoramaFeatures], rng: np.random.Generator
     ) -> StoredViewIndex:
-        """Stack the signatures of ``features``."""
+        """Draw the vocabulary from ``features`` with ``rng`` and stack the views' vectors
+        (about 2 ms per view)."""
         feats = tuple(features)
-        sig = np.stack([f.signature for f in feats]) if feats else np.zeros((0, 1), np.float32)
-        return cls(feats, np.ascontiguousarray(sig, dtype=np.float32))
+        vocab = Vocabulary.sample(feats, rng)
+        vectors = np.zeros((len(feats), len(vocab)), np.float32)
+        for i, f in enumerate(feats):
+            vectors[i] = vocab.vector(f)
+        return cls(feats, vocab, vectors)
 
     def __len__(self) -> int:
         return len(self.features)
 
+    def ranking(self, current: PanoramaFeatures) -> np.ndarray:
+        """(V,) int64 the stored views, best first: by the cosine of their bag-of-words
+        vectors with the current panorama's, ties in index order."""
+        score = self.vectors @ self.vocabulary.vector(current)
+        return np.argsort(-score, kind="stable")
+
 
 def scan(
-    current: PanoramaFeatures, index: StoredViewIndex, *, top_k: int = 8
+    current: PanoramaFeatures, index: StoredViewIndex, *, top_k: int = TOP_K
 ) -> dict[int, PoseDiff]:
     """The feasible stored views for the current panorama.
 
-    The views are ranked by signature distance (one (V, S) matrix-vector product) and only
-    the ``top_k`` nearest are verified with the pose difference; a candidate with fewer
+    The views are ranked by :meth:`StoredViewIndex.ranking` and only the ``top_k`` best
+    are verified with the pose difference (all of them, without ranking, when ``top_k`` is
+    at least their number); a candidate with fewer
     feature matches than :data:`~core.views.posediff.MIN_INLIERS` skips the feature
     geometry right after matching (it cannot be feasible by its features; the column check
     still may make it so), which gives the same feasible views, rotations and directions as
@@ -67,9 +86,7 @@ def scan(
     n = len(index)
     if n == 0:
         return {}
-    score = index.signatures @ current.signature
-    k = min(top_k, n)
-    cand = np.argpartition(-score, k - 1)[:k] if k < n else np.arange(n)
+    cand = index.ranking(current)[:top_k] if top_k < n else np.arange(n)
     out: dict[int, PoseDiff] = {}
     if len(current.descriptors) < 2:
         return out

@@ -1,0 +1,108 @@
+"""A vocabulary of binary visual words: the scan's cheap filter.
+
+A panorama's ORB descriptors (:func:`core.views.posediff.extract_features`) are each
+assigned to the nearest of ``W`` *words* by Hamming distance; the words are ``W`` descriptors
+drawn from the stored views themselves. A panorama is then a bag of words: the square roots of
+its word counts times each word's inverse document frequency over the stored views
+(``log((V + 1) / (df + 1))``), unit-norm. The cosine of two such vectors grows with the
+distinctive features the panoramas share -- what the pose difference's feasibility mostly
+rests on -- and does not depend on the headings (ORB descriptors do not see a horizontal
+shift of the panorama).
+
+Measured on the built-in map (328 capture poses with fresh headings against 43 stored views,
+739 feasible pairs by the full pose difference; recall is the fraction of the feasible pairs
+among the ``k`` best-ranked views):
+
+===========================================  ======  ======  ======  ======
+ranking                                       k = 4   k = 8  k = 12  k = 16
+===========================================  ======  ======  ======  ======
+column-profile Fourier magnitudes (before)     0.39    0.55    0.67    0.72
+feature matches counted (cross-checked)        0.59    0.75    0.85    0.89
+this, 1024 words (vocabulary seeds 0-3)        0.63-0.65  0.82-0.84  0.91  0.95-0.96
+===========================================  ======  ======  ======  ======
+
+Words trained by k-majority (3 rounds) instead of drawn gave no better ranking (0.83 / 0.92 /
+0.96), nor did assigning each current feature to its 2 nearest words.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from dataclasses import dataclass
+
+import numpy as np
+
+from core.views.posediff import PanoramaFeatures
+
+__all__ = ["WORDS", "Vocabulary"]
+
+WORDS = 1024
+"""Words in the vocabulary (fewer if the stored views hold fewer descriptors). 512 ranked a
+little worse (0.80 at k = 8), 2048 no better and twice as slow to assign."""
+
+
+@dataclass(frozen=True)
+class Vocabulary:
+    """Binary visual words and their weights over a set of stored views.
+
+    Attributes:
+        right: (259, W) float32 ``[-2 words^T; 0; popcount; 0]``: a panorama's
+            :meth:`~core.views.posediff.PanoramaFeatures.hamming_right` transposed,
+            ``[bits, popcount, 1, 1]``, times this is each feature's Hamming distance to each
+            word less the feature's own popcount (the same for all words of a feature).
+        idf: (W,) float32 inverse document frequency of each word over the stored views.
+    """
+
+    right: np.ndarray
+    idf: np.ndarray
+
+    @classmethod
+    def sample(
+        cls,
+        features: Sequence[PanoramaFeatures],
+        rng: np.random.Generator,
+        size: int = WORDS,
+    ) -> Vocabulary:
+        """Draw ``size`` words from the descriptors of ``features`` (without replacement) and
+        weigh them by their document frequency over the same panoramas.
+
+        Args:
+            features: the stored views' features.
+            rng: draws the words.
+            size: words wanted (at most the number of descriptors; at least one word is
+                kept so that every panorama has a vector, zero without descriptors).
+        """
+        bits = [f.bits for f in features if len(f.bits)]
+        if bits:
+            pool = np.concatenate(bits)
+            pick = rng.choice(len(pool), size=min(size, len(pool)), replace=False)
+            words = pool[np.sort(pick)]
+        else:
+            words = np.zeros((1, 256), np.float32)
+        right = np.zeros((words.shape[1] + 3, len(words)), np.float32)
+        right[:-3] = -2.0 * words.T
+        right[-2] = words.sum(axis=1)
+        vocab = cls(right, np.ones(len(words), np.float32))
+        df = np.zeros(len(words), np.int64)
+        for f in features:
+            df[np.unique(vocab.assign(f))] += 1
+        idf = np.log((len(features) + 1.0) / (df + 1.0)).astype(np.float32)
+        return cls(right, idf)
+
+    def __len__(self) -> int:
+        return self.right.shape[1]
+
+    def assign(self, features: PanoramaFeatures) -> np.ndarray:
+        """(F,) int64 the nearest word of each feature (the first on ties)."""
+        if len(features.bits) == 0:
+            return np.zeros(0, np.int64)
+        return np.argmin(features.hamming_right().T @ self.right, axis=1)
+
+    def vector(self, features: PanoramaFeatures) -> np.ndarray:
+        """(W,) float32 the panorama's unit bag-of-words vector (zero without features):
+        square-rooted word counts times :attr:`idf`. About 2 ms for 400 features and 1024
+        words."""
+        counts = np.bincount(self.assign(features), minlength=len(self))
+        vec = np.sqrt(counts, dtype=np.float32) * self.idf
+        norm = float(np.linalg.norm(vec))
+        return vec / norm if norm > 0.0 else vec
