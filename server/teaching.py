@@ -108,7 +108,9 @@ class TeachConfig:
     epsilon: float = 0.99  # rejection probability when teaching starts
     decay: float = 0.95  # epsilon is multiplied by this every `epoch_decisions` decisions
     epoch_decisions: int = 100
-    top_k: int | None = None  # stored views verified per scan (None: all, ~120 ms for 43)
+    # stored views verified per scan, the best ranked by core.views.scan (None: all of them,
+    # as the teaching experiment's areas; 120-370 ms for 43 depending on the machine)
+    top_k: int | None = None
     vocabulary_seed: int = 0  # draws the scan's visual words from the stored views
     scan_lag_s: float = 0.2  # a decision applies this long (sim time) after its panorama
     step_m: float = 0.5  # the fixed step towards the target, metres of odometry

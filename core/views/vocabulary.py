@@ -10,19 +10,21 @@ rests on -- and does not depend on the headings (ORB descriptors do not see a ho
 shift of the panorama).
 
 Measured on the built-in map (328 capture poses with fresh headings against 43 stored views,
-739 feasible pairs by the full pose difference; recall is the fraction of the feasible pairs
-among the ``k`` best-ranked views):
+739 feasible pairs by the full pose difference, 2.3 per pose; recall is the fraction of the
+feasible pairs among the ``k`` best-ranked views):
 
-===========================================  ======  ======  ======  ======
-ranking                                       k = 4   k = 8  k = 12  k = 16
-===========================================  ======  ======  ======  ======
-column-profile Fourier magnitudes (before)     0.39    0.55    0.67    0.72
-feature matches counted (cross-checked)        0.59    0.75    0.85    0.89
-this, 1024 words (vocabulary seeds 0-3)        0.63-0.65  0.82-0.84  0.91  0.95-0.96
-===========================================  ======  ======  ======  ======
+=================================================  ===========  ===========  =====  ===========
+ranking                                            k = 4        k = 8        k = 12 k = 16
+=================================================  ===========  ===========  =====  ===========
+column-profile Fourier magnitudes (before)         0.39         0.55         0.67   0.72
+feature matches counted (cross-checked, ~1 ms)     0.59         0.75         0.85   0.89
+these words, vocabulary seeds 0-3                  0.63-0.66    0.82-0.84    0.91   0.95-0.96
+=================================================  ===========  ===========  =====  ===========
 
-Words trained by k-majority (3 rounds) instead of drawn gave no better ranking (0.83 / 0.92 /
-0.96), nor did assigning each current feature to its 2 nearest words.
+Against 1,000 views at random nodes (30 poses, 9-295 feasible views each, 138 on average), 0.92
+of the 8 best-ranked and 0.91 of the 16 best are feasible. Words trained by k-majority
+(3 rounds) instead of drawn ranked no better (0.83 / 0.92 / 0.96 at k = 8 / 12 / 16 of 43),
+nor did assigning each current feature to its 2 nearest words.
 """
 
 from __future__ import annotations
