@@ -32,7 +32,7 @@ def stored(world):
 
 
 def test_each_feature_gets_its_nearest_word_by_hamming_distance(stored):
-    vocab = Vocabulary.sample(stored, np.random.default_rng(0), size=300)
+    vocab, _ = Vocabulary.sample(stored, np.random.default_rng(0), size=300)
     words = (-0.5 * vocab.right[:-3].T).astype(np.uint8)  # (W, 256) bits
     assert len(vocab) == 300 and set(np.unique(words)) <= {0, 1}
     for f in stored[:3]:
@@ -44,13 +44,13 @@ def test_each_feature_gets_its_nearest_word_by_hamming_distance(stored):
 
 
 def test_vectors_are_unit_and_words_seen_everywhere_weigh_nothing(stored):
-    vocab = Vocabulary.sample(stored, np.random.default_rng(0))
+    vocab, vectors = Vocabulary.sample(stored, np.random.default_rng(0))
     df = np.zeros(len(vocab), np.int64)
     for f in stored:
         df[np.unique(vocab.assign(f))] += 1
     assert np.allclose(vocab.idf, np.log(31.0 / (df + 1.0)), atol=1e-6)
     assert vocab.idf.min() >= 0.0
-    vectors = np.stack([vocab.vector(f) for f in stored])
+    assert np.allclose(vectors, np.stack([vocab.vector(f) for f in stored]), atol=1e-6)
     assert np.allclose(np.linalg.norm(vectors, axis=1), 1.0, atol=1e-5)
     assert (vectors >= 0).all()
     # A view is its own best match.
@@ -58,9 +58,9 @@ def test_vectors_are_unit_and_words_seen_everywhere_weigh_nothing(stored):
 
 
 def test_the_same_seed_draws_the_same_vocabulary(stored):
-    a = Vocabulary.sample(stored, np.random.default_rng(4))
-    b = Vocabulary.sample(stored, np.random.default_rng(4))
-    c = Vocabulary.sample(stored, np.random.default_rng(5))
+    a, _ = Vocabulary.sample(stored, np.random.default_rng(4))
+    b, _ = Vocabulary.sample(stored, np.random.default_rng(4))
+    c, _ = Vocabulary.sample(stored, np.random.default_rng(5))
     assert np.array_equal(a.right, b.right) and np.array_equal(a.idf, b.idf)
     assert not np.array_equal(a.right, c.right)
 

@@ -51,11 +51,7 @@ class StoredViewIndex:
         """Draw the vocabulary from ``features`` with ``rng`` and stack the views' vectors
         (about 2 ms per view)."""
         feats = tuple(features)
-        vocab = Vocabulary.sample(feats, rng)
-        vectors = np.zeros((len(feats), len(vocab)), np.float32)
-        for i, f in enumerate(feats):
-            vectors[i] = vocab.vector(f)
-        return cls(feats, vocab, vectors)
+        return cls(feats, *Vocabulary.sample(feats, rng))
 
     def __len__(self) -> int:
         return len(self.features)

@@ -64,15 +64,20 @@ class Vocabulary:
         features: Sequence[PanoramaFeatures],
         rng: np.random.Generator,
         size: int = WORDS,
-    ) -> Vocabulary:
-        """Draw ``size`` words from the descriptors of ``features`` (without replacement) and
-        weigh them by their document frequency over the same panoramas.
+    ) -> tuple[Vocabulary, np.ndarray]:
+        """Draw ``size`` words from the descriptors of ``features`` (without replacement),
+        weigh them by their document frequency over the same panoramas, and give those
+        panoramas' vectors (each panorama's words assigned once).
 
         Args:
             features: the stored views' features.
             rng: draws the words.
             size: words wanted (at most the number of descriptors; at least one word is
                 kept so that every panorama has a vector, zero without descriptors).
+
+        Returns:
+            (the vocabulary, (V, W) float32 the unit vectors of ``features``, as
+            :meth:`vector` gives them).
         """
         bits = [f.bits for f in features if len(f.bits)]
         if bits:
@@ -84,12 +89,16 @@ class Vocabulary:
         right = np.zeros((words.shape[1] + 3, len(words)), np.float32)
         right[:-3] = -2.0 * words.T
         right[-2] = words.sum(axis=1)
-        vocab = cls(right, np.ones(len(words), np.float32))
-        df = np.zeros(len(words), np.int64)
-        for f in features:
-            df[np.unique(vocab.assign(f))] += 1
-        idf = np.log((len(features) + 1.0) / (df + 1.0)).astype(np.float32)
-        return cls(right, idf)
+        unweighted = cls(right, np.ones(len(words), np.float32))
+        counts = np.zeros((len(features), len(words)), np.int64)
+        for i, f in enumerate(features):
+            counts[i] = np.bincount(unweighted.assign(f), minlength=len(words))
+        df = (counts > 0).sum(axis=0)
+        vocab = cls(right, np.log((len(features) + 1.0) / (df + 1.0)).astype(np.float32))
+        vectors = np.zeros(counts.shape, np.float32)
+        for i, c in enumerate(counts):
+            vectors[i] = vocab._unit(c)
+        return vocab, vectors
 
     def __len__(self) -> int:
         return self.right.shape[1]
@@ -104,7 +113,10 @@ class Vocabulary:
         """(W,) float32 the panorama's unit bag-of-words vector (zero without features):
         square-rooted word counts times :attr:`idf`. About 2 ms for 400 features and 1024
         words."""
-        counts = np.bincount(self.assign(features), minlength=len(self))
-        vec = np.sqrt(counts, dtype=np.float32) * self.idf
+        return self._unit(np.bincount(self.assign(features), minlength=len(self)))
+
+    def _unit(self, counts: np.ndarray) -> np.ndarray:
+        """(W,) float32 unit ``sqrt(counts) * idf`` of (W,) word counts (zero if none)."""
+        vec = np.sqrt(counts.astype(np.float32)) * self.idf
         norm = float(np.linalg.norm(vec))
         return vec / norm if norm > 0.0 else vec
