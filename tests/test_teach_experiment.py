@@ -1,8 +1,11 @@
-"""``pavlov experiment teach --db URL``: the estimates are computed once and then read back."""
+"""``pavlov experiment teach --db URL``: the estimates are computed once and then read back
+(those of the stored views and those the layout's views ahead were found by)."""
 
 from __future__ import annotations
 
 import json
+import re
+from dataclasses import astuple
 from pathlib import Path
 
 import pytest
@@ -22,12 +25,15 @@ def test_second_run_reads_every_estimate_from_the_database(
     argv = ["experiment", "teach", "--db", url, "--quick", "--policy", "rejection"]
     assert main([*argv, "--out", str(tmp_path / "one")]) == 0
     first = capsys.readouterr().err
-    assert "(14104 computed" in first  # 328 capture poses x 43 stored views
+    computed = int(re.search(r"pose differences ready \((\d+) computed", first).group(1))
+    # 328 capture poses x 43 stored views, and the pairs the views ahead were found by
+    assert computed > 14104
     engine = make_engine(url)
     with transaction(session_factory(engine)) as session:
-        assert session.scalar(select(func.count()).select_from(PoseEstimate)) == 14104
+        assert session.scalar(select(func.count()).select_from(PoseEstimate)) == computed
     assert main([*argv, "--out", str(tmp_path / "two")]) == 0
-    assert "(0 computed" in capsys.readouterr().err
+    second = capsys.readouterr().err
+    assert "pose differences ready (0 computed" in second  # the layout's ones read back too
     one = json.loads((tmp_path / "one" / "results.json").read_text())
     two = json.loads((tmp_path / "two" / "results.json").read_text())
     assert one["posediff"] == two["posediff"]  # the same estimates, read back
@@ -66,6 +72,39 @@ def test_a_number_of_views_out_of_range_is_refused(tmp_path: Path, views: str) -
 
 
 PAPER_PLAN = Path(__file__).resolve().parents[1] / "docs/results/teach/paper_map/map.json"
+
+
+def test_worker_processes_compute_the_same_estimates() -> None:
+    """Pose differences computed by two worker processes, each rendering the capture grid
+    again, equal those computed here, field by field, and land in the cache."""
+    import numpy as np
+
+    from core.experiments.teach import CachedEstimates, compute_estimates, experiment_capture
+    from core.views.cache import MemoryPoseDiffCache
+    from core.views.estimates import CaptureEstimates
+
+    _, capture = experiment_capture(str(PAPER_PLAN), 3)
+    rng = np.random.default_rng(0)
+    pairs = [(int(s), int(v)) for s, v in rng.integers(len(capture), size=(40, 2))]
+    here = CaptureEstimates(capture)
+    cache = MemoryPoseDiffCache()
+    estimates = CachedEstimates(CaptureEstimates(capture), cache)
+    estimates(*pairs[0])  # one already cached: not computed again
+    computed = compute_estimates(estimates, pairs, str(PAPER_PLAN), 3, 2, min_parallel=0)
+    assert computed == len(set(pairs)) - 1 and estimates.computed == computed + 1
+    for s, v in pairs:
+        got, want = cache.get(s, v), here(s, v)
+        assert got is not None
+        assert all(a == b or (a != a and b != b)  # NaN equals NaN
+                   for a, b in zip(astuple(got), astuple(want), strict=True)), (s, v)  # fmt: skip
+    assert sum(cache.get(s, v).feasible for s, v in pairs) > 0
+
+
+def test_no_worker_is_refused(tmp_path: Path) -> None:
+    from core.experiments import teach
+
+    with pytest.raises(SystemExit, match="--workers 0: at least one process"):
+        teach.main(["--workers", "0", "--quick", "--out", str(tmp_path)])
 
 
 def test_the_paper_plan_is_taught_with_ideal_areas() -> None:

@@ -2,8 +2,11 @@
 
 Pipeline: panoramas on the capture grid (:mod:`core.views.capture`), 43 stored views, the
 pose difference between every capture pose and every stored view computed once and cached
-(``DIR/posediff_cache.npz``, or the database with ``--db``; reused by later runs with the
-same captures, views and estimator), then each task learned independently with
+(``DIR/posediff_cache.npz``, or the database with ``--db``) by pairs of capture poses, with
+those the views ahead of the layout needed: a later run with the same map, captures and
+estimator reads back every estimate it needs that was computed before (so another
+``--policy``, ``--seeds`` or ``--areas`` computes none, another ``--views`` only the pairs
+it has not had before); then each task learned independently with
 epsilon-rejection and epsilon-greedy over ``--seeds`` learning seeds. Writes
 ``DIR/results.json``, ``DIR/report.md`` and the figures ``values_map.png`` (paper's Fig. 4),
 ``values_3d.png`` (Fig. 5), ``goal_views.png`` (Fig. 6) and ``success.png``. Progress goes
@@ -13,22 +16,28 @@ to stderr.
 from __future__ import annotations
 
 import argparse
+import contextlib
 import hashlib
 import json
+import multiprocessing
+import os
 import sys
 import time
-from collections.abc import Callable
+from collections.abc import Callable, Iterator, Sequence
+from concurrent.futures import ProcessPoolExecutor
 from pathlib import Path
 
 import numpy as np
 
 from core.experiments.teach_areas import area_report, area_variants
 from core.geometry import line_of_sight
-from core.views.cache import MemoryPoseDiffCache, PoseDiffCache, fill_cache
+from core.views.ahead import ahead_pairs
+from core.views.cache import MemoryPoseDiffCache, PoseDiffCache
 from core.views.capture import (
     CaptureSet,
     capture_grid,
     choose_stored_views,
+    corridor_walk,
     stored_view_layout,
 )
 from core.views.estimates import CaptureEstimates
@@ -100,13 +109,14 @@ def experiment_views(
 
 
 def posediff_quality(capture, views, cache) -> dict[str, float]:
-    """Direction error and false-feasibility rate of the cached estimates vs hidden poses."""
+    """Direction error and false-feasibility rate of the cached estimates vs hidden poses
+    (``cache`` keyed by capture poses: ``(current, views[v])``)."""
     errs, feas, false, n = [], 0, 0, 0
     derr, at_ok, at_n = [], 0, 0
     p = capture.poses
     for s in range(len(capture)):
-        for v, ci in enumerate(views):
-            d = cache.get(s, v)
+        for ci in views:
+            d = cache.get(s, int(ci))
             n += 1
             if not d.feasible:
                 continue
@@ -225,11 +235,113 @@ def _plots(out: Path, world, capture, views, values: dict[str, np.ndarray], curv
     plt.close(fig)
 
 
-def cache_key(seed: int, n_capture: int, views: np.ndarray) -> str:
-    """The name of a capture set's estimates: the seed, the capture count, the stored views
-    (a digest of their capture indices) and the estimator's version."""
-    digest = hashlib.sha1(np.asarray(views, dtype=np.int64).tobytes()).hexdigest()[:16]
-    return f"teach seed={seed} captures={n_capture} views={digest} estimator={ESTIMATOR_VERSION}"
+def cache_key(world: World, seed: int, capture: CaptureSet) -> str:
+    """The name of a capture set's estimates, which are keyed by pairs of capture poses
+    ``(current pose, pose of the stored view)``: the seed, a digest of the map and the capture
+    poses (the panoramas follow from them) and the estimator's version."""
+    digest = hashlib.sha1(world.source_json.encode())
+    digest.update(np.ascontiguousarray(capture.poses, dtype=np.float64).tobytes())
+    return (f"teach seed={seed} captures={len(capture)} poses={digest.hexdigest()[:16]} "
+            f"estimator={ESTIMATOR_VERSION}")  # fmt: skip
+
+
+class CachedEstimates:
+    """:class:`~core.views.estimates.CaptureEstimates` read through a cache: ``(s, v)``
+    (capture indices) from ``cache`` when it holds them, else computed and put there.
+
+    Attributes:
+        computed: how many estimates were computed (not read back).
+    """
+
+    def __init__(self, estimates: CaptureEstimates, cache: PoseDiffCache) -> None:
+        self.estimates = estimates
+        self.cache = cache
+        self.computed = 0
+
+    def __call__(self, s: int, v: int) -> PoseDiff:
+        found = self.cache.get(s, v)
+        if found is None:
+            found = self.estimates(s, v)
+            self.cache.put(s, v, found)
+            self.computed += 1
+        return found
+
+
+_WORKER: dict[str, CaptureEstimates] = {}
+"""In a worker process of :func:`compute_estimates`: the capture grid's estimates."""
+
+WORKER_CHUNK = 8
+"""Current poses per task of a worker: each worker extracts the features of a current pose
+once (and of every stored view once)."""
+
+
+def _setup_worker(map_path: str | None, seed: int) -> None:
+    """Each worker renders the same capture grid (deterministic in ``seed``) once."""
+    _WORKER["estimates"] = CaptureEstimates(experiment_capture(map_path, seed)[1])
+
+
+def _estimate_pairs(pairs: list[tuple[int, int]]) -> list[PoseDiff]:
+    estimates = _WORKER["estimates"]
+    return [estimates(s, v) for s, v in pairs]
+
+
+@contextlib.contextmanager
+def _one_blas_thread() -> Iterator[None]:
+    """``OMP_NUM_THREADS=1`` for the processes started inside (unless it is set): two
+    workers on two cores with two BLAS threads each run many times slower."""
+    before = os.environ.get("OMP_NUM_THREADS")
+    os.environ.setdefault("OMP_NUM_THREADS", "1")
+    try:
+        yield
+    finally:
+        if before is None:
+            os.environ.pop("OMP_NUM_THREADS", None)
+
+
+def compute_estimates(
+    estimates: CachedEstimates,
+    pairs: Sequence[tuple[int, int]],
+    map_path: str | None,
+    seed: int,
+    workers: int,
+    *,
+    min_parallel: int = 1000,
+) -> int:
+    """Put the pose difference of every pair ``(s, v)`` of capture indices the cache lacks
+    into it, computed by ``workers`` processes (in this one when ``workers`` is 1), which
+    each render the grid of :func:`experiment_capture` ``(map_path, seed)`` again rather
+    than receive its panoramas (fewer than ``min_parallel`` missing pairs are computed
+    here: a worker takes some seconds to start). The estimates are the same whatever
+    ``workers``.
+
+    Returns:
+        How many were computed.
+    """
+    missing = list(dict.fromkeys((int(s), int(v)) for s, v in pairs
+                                 if estimates.cache.get(s, v) is None))  # fmt: skip
+    if workers <= 1 or len(missing) < min_parallel:
+        for s, v in missing:
+            estimates(s, v)
+        return len(missing)
+    by_pose: dict[int, list[tuple[int, int]]] = {}
+    for s, v in missing:
+        by_pose.setdefault(s, []).append((s, v))
+    poses = sorted(by_pose)
+    chunks = [[p for s in poses[k : k + WORKER_CHUNK] for p in by_pose[s]]
+              for k in range(0, len(poses), WORKER_CHUNK)]  # fmt: skip
+    done = 0
+    spawn = multiprocessing.get_context("spawn")  # no fork of a process with threads
+    with _one_blas_thread(), ProcessPoolExecutor(
+        workers, mp_context=spawn, initializer=_setup_worker, initargs=(map_path, seed)
+    ) as pool:
+        for chunk, found in zip(chunks, pool.map(_estimate_pairs, chunks), strict=True):
+            for (s, v), estimate in zip(chunk, found, strict=True):
+                estimates.cache.put(s, v, estimate)
+            done += len(chunk)
+            if done // 5000 > (done - len(chunk)) // 5000:
+                _log(f"pose differences: {done}/{len(missing)} computed ({workers} workers)")
+    estimates.computed += done
+    return done
 
 
 def _npz_cache(out: Path, key: str) -> MemoryPoseDiffCache:
@@ -311,14 +423,28 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     )
     ap.add_argument("--out", required=True)
     ap.add_argument("--quick", action="store_true", help="10 epochs, 2 seeds")
+    ap.add_argument(
+        "--workers",
+        type=int,
+        default=os.cpu_count() or 1,
+        help="processes computing the stored views' pose differences (default: one per core)",
+    )
     args = ap.parse_args(argv)
+    if args.workers < 1:
+        raise SystemExit(f"--workers {args.workers}: at least one process is needed")
     if args.db is not None and pose_cache is None:
         raise SystemExit("--db needs the pavlov command: pavlov experiment teach --db URL")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
     world, capture = experiment_capture(args.map, args.seed)
-    estimates = CaptureEstimates(capture)
+    key = cache_key(world, args.seed, capture)
+    cache = pose_cache(args.db, world, key) if args.db is not None else _npz_cache(out, key)
+    estimates = CachedEstimates(CaptureEstimates(capture), cache)
+    # The layout's pose differences, beforehand (not for a --views the layout refuses).
+    if args.doorway_views and args.ahead and 0 < args.views <= len(capture):
+        walk_pairs = ahead_pairs(capture, corridor_walk(world, capture))
+        compute_estimates(estimates, walk_pairs, args.map, args.seed, args.workers)
     try:
         views = experiment_layout(
             world,
@@ -334,15 +460,9 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         f"{len(capture)} capture poses, {len(views)} stored views "
         f"({time.perf_counter() - t0:.1f} s)"
     )
-    key = cache_key(args.seed, len(capture), views)
-    cache = pose_cache(args.db, world, key) if args.db is not None else _npz_cache(out, key)
-    pairs = [(s, v) for s in range(len(capture)) for v in range(len(views))]
-    done = fill_cache(
-        cache,
-        pairs,
-        lambda s, v: estimates(s, int(views[v])),
-        progress=lambda k: _log(f"pose differences: {k}/{len(pairs)}"),
-    )
+    pairs = [(s, int(v)) for s in range(len(capture)) for v in views]
+    compute_estimates(estimates, pairs, args.map, args.seed, args.workers)
+    done = estimates.computed
     if done:
         if isinstance(cache, MemoryPoseDiffCache):
             cache.save(out / "posediff_cache.npz")
@@ -351,7 +471,8 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
             cache.flush()
     _log(f"pose differences ready ({done} computed, {time.perf_counter() - t0:.1f} s)")
     quality = posediff_quality(capture, views, cache)
-    image_world = build_view_world(capture, views, cache.get, move=args.move)
+    image_world = build_view_world(capture, views, lambda s, v: cache.get(s, int(views[v])),
+                                   move=args.move)  # fmt: skip
     sight = views_in_sight(world, capture, views)
     ideal = oracle_estimates(world, capture, views, args.oracle_radius, sight)
     ideal_world = build_view_world(capture, views, ideal, move=args.move)

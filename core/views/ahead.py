@@ -27,7 +27,7 @@ import numpy as np
 from core.views.capture import CaptureSet, step_towards
 from core.views.posediff import PoseDiff
 
-__all__ = ["AHEAD_RADIUS_M", "corridor_steps", "views_ahead"]
+__all__ = ["AHEAD_RADIUS_M", "ahead_pairs", "corridor_steps", "views_ahead"]
 
 AHEAD_RADIUS_M = 5.0
 """Views farther than this (straight line) from a link's start are not tried as views ahead:
@@ -50,6 +50,19 @@ def corridor_steps(capture: CaptureSet, poses: np.ndarray) -> np.ndarray:
         [(s, int(c)) for s in np.flatnonzero(inside) for c in nb[s] if c >= 0 and inside[c]],
         dtype=np.int64,
     ).reshape(-1, 2)
+
+
+def ahead_pairs(
+    capture: CaptureSet, walk: np.ndarray, radius: float = AHEAD_RADIUS_M
+) -> list[tuple[int, int]]:
+    """The ``(s, v)`` capture-index pairs whose pose difference :func:`views_ahead` reads:
+    each link start ``s`` among the ``walk`` poses with every other pose within ``radius``
+    metres, in the order it reads them (so that a caller may compute them beforehand)."""
+    xy = capture.poses[:, :2]
+    links = corridor_steps(capture, walk)
+    return [(int(s), int(v)) for s in np.unique(links[:, 0])
+            for v in np.flatnonzero(np.linalg.norm(xy - xy[s], axis=1) <= radius)
+            if v != s]  # fmt: skip
 
 
 def views_ahead(
@@ -85,12 +98,12 @@ def views_ahead(
     xy, nb = capture.poses[:, :2], capture.neighbors
     links = corridor_steps(capture, walk)
     covers = np.zeros((len(links), len(capture)), dtype=bool)  # (E, N)
-    for s in np.unique(links[:, 0]):
-        near = np.flatnonzero(np.linalg.norm(xy - xy[s], axis=1) <= radius)
-        cand = [int(v) for v in near if v != s and _candidate(estimate(int(s), int(v)))]
-        if not cand:
-            continue
-        step = step_towards(xy, nb, int(s), xy[cand])
+    by_start: dict[int, list[int]] = {}
+    for s, v in ahead_pairs(capture, walk, radius):
+        if _candidate(estimate(s, v)):
+            by_start.setdefault(s, []).append(v)
+    for s, cand in by_start.items():
+        step = step_towards(xy, nb, s, xy[cand])
         rows = np.flatnonzero(links[:, 0] == s)
         for v, c in zip(cand, step, strict=True):
             covers[rows[links[rows, 1] == c], v] = True

@@ -31,6 +31,7 @@ __all__ = [
     "CaptureSet",
     "capture_grid",
     "choose_stored_views",
+    "corridor_walk",
     "doorway_poses",
     "junction_poses",
     "lattice_neighbors",
@@ -265,6 +266,16 @@ def doorway_poses(world: World, xy: np.ndarray) -> np.ndarray:
     return np.array(sorted(set(out)), dtype=np.int64)
 
 
+def corridor_walk(world: World, capture: CaptureSet) -> np.ndarray:
+    """(P,) int64 sorted capture indices of the poses in the corridors (rooms of kind
+    ``"corridor"``) and in the doorways: where :func:`stored_view_layout` places the views
+    ahead."""
+    corridors = {r.name for r in world.rooms if r.kind == "corridor"}
+    walk = {s for s, r in enumerate(capture.rooms) if r in corridors}
+    return np.array(sorted(walk | set(doorway_poses(world, capture.poses[:, :2]).tolist())),
+                    dtype=np.int64)  # fmt: skip
+
+
 def stored_view_layout(
     world: World,
     capture: CaptureSet,
@@ -302,9 +313,8 @@ def stored_view_layout(
     include = list(dict.fromkeys(int(i) for i in include))
     distances = travel_distances(xy, capture.neighbors)
     if estimate is not None:
-        walk = [s for s, r in enumerate(capture.rooms) if r in corridors]
-        walk = np.array(sorted({*walk, *doorways.tolist()}), dtype=np.int64)
-        include += views_ahead(capture, walk, estimate, include, distances)
+        include += views_ahead(capture, corridor_walk(world, capture), estimate, include,
+                               distances)  # fmt: skip
     include = include[: max(n_views, 0)]
     weights = np.where([r in corridors for r in capture.rooms], CORRIDOR_WEIGHT, 1.0)
     return choose_stored_views(
