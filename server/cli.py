@@ -41,6 +41,8 @@ from storage.repositories import (  # noqa: E402
 
 EXIT_USAGE = 2
 """Exit status for bad input: a bad map, an unreachable database, an unknown experiment."""
+EXIT_INTERRUPTED = 130
+"""Exit status after Ctrl-C (128 + SIGINT, as a shell reports it)."""
 
 
 class CliError(Exception):
@@ -64,6 +66,9 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f"pavlov: map {getattr(args, 'map', None) or 'builtin'}: {error}", file=sys.stderr)
     except FileNotFoundError as error:
         print(f"pavlov: no such file: {error.filename or error}", file=sys.stderr)
+    except KeyboardInterrupt:  # Ctrl-C in a long experiment: one line, not a traceback
+        print("pavlov: interrupted", file=sys.stderr)
+        return EXIT_INTERRUPTED
     return EXIT_USAGE
 
 

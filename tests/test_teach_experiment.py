@@ -75,13 +75,13 @@ PAPER_PLAN = Path(__file__).resolve().parents[1] / "docs/results/teach/paper_map
 
 
 def test_worker_processes_compute_the_same_estimates() -> None:
-    """Pose differences computed by two worker processes, each rendering the capture grid
-    again, equal those computed here, field by field, and land in the cache."""
+    """Pose differences computed by two worker processes equal those computed here, field by
+    field, and land in the cache."""
     import numpy as np
 
-    from core.experiments.teach import CachedEstimates, compute_estimates, experiment_capture
+    from core.experiments.teach import experiment_capture
     from core.views.cache import MemoryPoseDiffCache
-    from core.views.estimates import CaptureEstimates
+    from core.views.estimates import CachedEstimates, CaptureEstimates, compute_estimates
 
     _, capture = experiment_capture(str(PAPER_PLAN), 3)
     rng = np.random.default_rng(0)
@@ -90,7 +90,7 @@ def test_worker_processes_compute_the_same_estimates() -> None:
     cache = MemoryPoseDiffCache()
     estimates = CachedEstimates(CaptureEstimates(capture), cache)
     estimates(*pairs[0])  # one already cached: not computed again
-    computed = compute_estimates(estimates, pairs, str(PAPER_PLAN), 3, 2, min_parallel=0)
+    computed = compute_estimates(estimates, pairs, 2, min_parallel=0)
     assert computed == len(set(pairs)) - 1 and estimates.computed == computed + 1
     for s, v in pairs:
         got, want = cache.get(s, v), here(s, v)
@@ -98,6 +98,47 @@ def test_worker_processes_compute_the_same_estimates() -> None:
         assert all(a == b or (a != a and b != b)  # NaN equals NaN
                    for a, b in zip(astuple(got), astuple(want), strict=True)), (s, v)  # fmt: skip
     assert sum(cache.get(s, v).feasible for s, v in pairs) > 0
+
+
+def test_ctrl_c_stops_the_workers_and_says_so(tmp_path: Path) -> None:
+    """Ctrl-C (SIGINT to the process group, as a terminal sends it) while worker processes
+    compute the layout's pose differences: ``pavlov`` says it was interrupted, exits 130
+    and leaves no worker behind."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    process = subprocess.Popen(
+        [sys.executable, "-m", "server", "experiment", "teach", "--quick", "--workers", "2",
+         "--out", str(tmp_path / "out")],
+        cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True, start_new_session=True,
+        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
+    )  # fmt: skip
+    try:
+        def workers() -> list[str]:
+            ps = subprocess.run(["ps", "-o", "pid=,args=", "-g", str(process.pid)],
+                                capture_output=True, text=True).stdout  # fmt: skip
+            return [line for line in ps.splitlines() if "multiprocessing.spawn" in line]
+
+        deadline = time.monotonic() + 120
+        while not workers() and time.monotonic() < deadline and process.poll() is None:
+            time.sleep(0.5)
+        assert workers(), "no worker process started"
+        time.sleep(2.0)  # the workers at work
+        os.killpg(process.pid, signal.SIGINT)
+        _, err = process.communicate(timeout=60)
+        assert process.returncode == 130, err
+        assert err.rstrip().endswith("pavlov: interrupted"), err
+        assert "Traceback" not in err, err
+        assert not workers()
+        assert not (tmp_path / "out" / "results.json").exists()
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
 
 
 def test_no_worker_is_refused(tmp_path: Path) -> None:

@@ -16,15 +16,12 @@ to stderr.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import hashlib
 import json
-import multiprocessing
 import os
 import sys
 import time
-from collections.abc import Callable, Iterator, Sequence
-from concurrent.futures import ProcessPoolExecutor
+from collections.abc import Callable
 from pathlib import Path
 
 import numpy as np
@@ -40,7 +37,7 @@ from core.views.capture import (
     corridor_walk,
     stored_view_layout,
 )
-from core.views.estimates import CaptureEstimates
+from core.views.estimates import CachedEstimates, CaptureEstimates, compute_estimates
 from core.views.posediff import ESTIMATOR_VERSION, PoseDiff
 from core.views.td import TDParams
 from core.views.teacher import EmulatedTeacher
@@ -245,105 +242,6 @@ def cache_key(world: World, seed: int, capture: CaptureSet) -> str:
             f"estimator={ESTIMATOR_VERSION}")  # fmt: skip
 
 
-class CachedEstimates:
-    """:class:`~core.views.estimates.CaptureEstimates` read through a cache: ``(s, v)``
-    (capture indices) from ``cache`` when it holds them, else computed and put there.
-
-    Attributes:
-        computed: how many estimates were computed (not read back).
-    """
-
-    def __init__(self, estimates: CaptureEstimates, cache: PoseDiffCache) -> None:
-        self.estimates = estimates
-        self.cache = cache
-        self.computed = 0
-
-    def __call__(self, s: int, v: int) -> PoseDiff:
-        found = self.cache.get(s, v)
-        if found is None:
-            found = self.estimates(s, v)
-            self.cache.put(s, v, found)
-            self.computed += 1
-        return found
-
-
-_WORKER: dict[str, CaptureEstimates] = {}
-"""In a worker process of :func:`compute_estimates`: the capture grid's estimates."""
-
-WORKER_CHUNK = 8
-"""Current poses per task of a worker: each worker extracts the features of a current pose
-once (and of every stored view once)."""
-
-
-def _setup_worker(map_path: str | None, seed: int) -> None:
-    """Each worker renders the same capture grid (deterministic in ``seed``) once."""
-    _WORKER["estimates"] = CaptureEstimates(experiment_capture(map_path, seed)[1])
-
-
-def _estimate_pairs(pairs: list[tuple[int, int]]) -> list[PoseDiff]:
-    estimates = _WORKER["estimates"]
-    return [estimates(s, v) for s, v in pairs]
-
-
-@contextlib.contextmanager
-def _one_blas_thread() -> Iterator[None]:
-    """``OMP_NUM_THREADS=1`` for the processes started inside (unless it is set): two
-    workers on two cores with two BLAS threads each run many times slower."""
-    before = os.environ.get("OMP_NUM_THREADS")
-    os.environ.setdefault("OMP_NUM_THREADS", "1")
-    try:
-        yield
-    finally:
-        if before is None:
-            os.environ.pop("OMP_NUM_THREADS", None)
-
-
-def compute_estimates(
-    estimates: CachedEstimates,
-    pairs: Sequence[tuple[int, int]],
-    map_path: str | None,
-    seed: int,
-    workers: int,
-    *,
-    min_parallel: int = 1000,
-) -> int:
-    """Put the pose difference of every pair ``(s, v)`` of capture indices the cache lacks
-    into it, computed by ``workers`` processes (in this one when ``workers`` is 1), which
-    each render the grid of :func:`experiment_capture` ``(map_path, seed)`` again rather
-    than receive its panoramas (fewer than ``min_parallel`` missing pairs are computed
-    here: a worker takes some seconds to start). The estimates are the same whatever
-    ``workers``.
-
-    Returns:
-        How many were computed.
-    """
-    missing = list(dict.fromkeys((int(s), int(v)) for s, v in pairs
-                                 if estimates.cache.get(s, v) is None))  # fmt: skip
-    if workers <= 1 or len(missing) < min_parallel:
-        for s, v in missing:
-            estimates(s, v)
-        return len(missing)
-    by_pose: dict[int, list[tuple[int, int]]] = {}
-    for s, v in missing:
-        by_pose.setdefault(s, []).append((s, v))
-    poses = sorted(by_pose)
-    chunks = [[p for s in poses[k : k + WORKER_CHUNK] for p in by_pose[s]]
-              for k in range(0, len(poses), WORKER_CHUNK)]  # fmt: skip
-    done = 0
-    spawn = multiprocessing.get_context("spawn")  # no fork of a process with threads
-    with _one_blas_thread(), ProcessPoolExecutor(
-        workers, mp_context=spawn, initializer=_setup_worker, initargs=(map_path, seed)
-    ) as pool:
-        for chunk, found in zip(chunks, pool.map(_estimate_pairs, chunks), strict=True):
-            for (s, v), estimate in zip(chunk, found, strict=True):
-                estimates.cache.put(s, v, estimate)
-            done += len(chunk)
-            if done // 5000 > (done - len(chunk)) // 5000:
-                _log(f"pose differences: {done}/{len(missing)} computed ({workers} workers)")
-    estimates.computed += done
-    return done
-
-
 def _npz_cache(out: Path, key: str) -> MemoryPoseDiffCache:
     """``DIR/posediff_cache.npz`` when it was written for ``key``, else an empty cache."""
     path, key_path = out / "posediff_cache.npz", out / "posediff_cache.key"
@@ -444,7 +342,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     # The layout's pose differences, beforehand (not for a --views the layout refuses).
     if args.doorway_views and args.ahead and 0 < args.views <= len(capture):
         walk_pairs = ahead_pairs(capture, corridor_walk(world, capture))
-        compute_estimates(estimates, walk_pairs, args.map, args.seed, args.workers)
+        compute_estimates(estimates, walk_pairs, args.workers)
     try:
         views = experiment_layout(
             world,
@@ -461,7 +359,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         f"({time.perf_counter() - t0:.1f} s)"
     )
     pairs = [(s, int(v)) for s in range(len(capture)) for v in views]
-    compute_estimates(estimates, pairs, args.map, args.seed, args.workers)
+    compute_estimates(estimates, pairs, args.workers)
     done = estimates.computed
     if done:
         if isinstance(cache, MemoryPoseDiffCache):
