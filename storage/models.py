@@ -487,9 +487,10 @@ class PoseEstimate(Base):
     """One cached pose-difference estimate between a capture pose and a stored view.
 
     An experiment captures panoramas on a grid and estimates the pose difference of every
-    capture against every stored view once; ``cache_key`` names that capture set, its
-    stored views and the estimator (a new key for anything that changes the estimates).
-    ``capture_index`` and ``view_index`` are the places in that set. The fields are those
+    capture against every stored view once; ``cache_key`` names that capture set and the
+    estimator (a new key for anything that changes the estimates). ``capture_index`` is the
+    current pose's place in that set and ``view_index`` the stored view's (the teaching
+    experiment's views are capture poses too). The fields are those
     of :class:`core.views.posediff.PoseDiff`; a NULL ``direction`` or ``distance`` is NaN,
     a NULL ``parallax`` infinity.
     """

@@ -2,8 +2,8 @@
 
 The teaching experiment estimates the pose difference of every capture pose against every
 stored view once; with ``pavlov experiment teach --db URL`` the estimates live in the
-database under a key naming the capture set, the stored views and the estimator, so a
-later run (or another machine on the same database) does not redo the image matching.
+database under a key naming the capture set and the estimator, by pairs of capture poses, so
+a later run (or another machine on the same database) does not redo the image matching.
 All stored estimates are read when the cache opens; new ones are written by :meth:`flush`
 in one transaction.
 """

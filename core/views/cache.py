@@ -1,14 +1,14 @@
 """A cache of pose-difference estimates between capture poses and stored views.
 
-Image matching is done once per (capture index, view index) pair; an experiment of 15,000
-steps then only looks estimates up. :class:`PoseDiffCache` is the interface;
+Image matching is done once per pair of capture indices (the current pose, the stored
+view's pose; :func:`core.views.estimates.compute_estimates` fills a cache); an experiment of
+15,000 steps then only looks estimates up. :class:`PoseDiffCache` is the interface;
 :class:`MemoryPoseDiffCache` is a dict that saves to and loads from an ``.npz`` file, and
 ``storage.pose_cache.DatabasePoseDiffCache`` keeps the estimates in the database.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import Protocol
 
@@ -16,7 +16,7 @@ import numpy as np
 
 from core.views.posediff import PoseDiff
 
-__all__ = ["MemoryPoseDiffCache", "PoseDiffCache", "fill_cache"]
+__all__ = ["MemoryPoseDiffCache", "PoseDiffCache"]
 
 _FIELDS = (
     "rotation",
@@ -88,24 +88,3 @@ class MemoryPoseDiffCache:
                 geometry=float(cols["geometry"][e]) if "geometry" in cols else 0.0,
             )
         return cache
-
-
-def fill_cache(
-    cache: PoseDiffCache,
-    pairs: Iterable[tuple[int, int]],
-    estimate: Callable[[int, int], PoseDiff],
-    progress: Callable[[int], None] | None = None,
-) -> int:
-    """Compute ``estimate(capture, view)`` for every pair the cache lacks.
-
-    Returns:
-        How many estimates were computed.
-    """
-    done = 0
-    for capture, view in pairs:
-        if cache.get(capture, view) is None:
-            cache.put(capture, view, estimate(capture, view))
-            done += 1
-            if progress is not None and done % 5000 == 0:
-                progress(done)
-    return done
