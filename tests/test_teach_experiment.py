@@ -110,12 +110,15 @@ def test_ctrl_c_stops_the_workers_and_says_so(tmp_path: Path) -> None:
     import sys
     import time
 
+    # ``pavlov`` as ``python -m server`` runs it, with Python's own Ctrl-C handler even where
+    # this test was started with SIGINT ignored (a background job of a script).
+    pavlov = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
+              "from server.cli import main; sys.exit(main())")  # fmt: skip
     process = subprocess.Popen(
-        [sys.executable, "-m", "server", "experiment", "teach", "--quick", "--workers", "2",
+        [sys.executable, "-c", pavlov, "experiment", "teach", "--quick", "--workers", "2",
          "--out", str(tmp_path / "out")],
         cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True, start_new_session=True,
-        preexec_fn=lambda: signal.signal(signal.SIGINT, signal.SIG_DFL),
     )  # fmt: skip
     try:
         def workers() -> list[str]:

@@ -116,6 +116,22 @@ def _one_blas_thread() -> Iterator[None]:
             os.environ.pop("OMP_NUM_THREADS", None)
 
 
+@contextlib.contextmanager
+def _sigint_held() -> Iterator[None]:
+    """SIGINT held back in this thread while inside (delivered on leaving) and blocked in
+    the processes started inside. Starting a worker writes the capture grid down a pipe
+    while the worker starts up (seconds); Ctrl-C in the middle would leave the worker a
+    truncated start and a traceback."""
+    if not hasattr(signal, "pthread_sigmask"):
+        yield
+        return
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    try:
+        yield
+    finally:
+        signal.pthread_sigmask(signal.SIG_SETMASK, before)
+
+
 def compute_estimates(
     estimates: CachedEstimates,
     pairs: Sequence[tuple[int, int]],
@@ -162,9 +178,11 @@ def compute_estimates(
         initargs=(estimates.estimates.capture,),
     ) as pool:  # fmt: skip
         # At most two chunks per worker in flight, so that leaving early (an interrupt, or
-        # the interpreter exiting, which waits for submitted work) waits a few seconds.
-        for chunk in islice(queue, 2 * workers):
-            inflight.append((chunk, pool.submit(_estimate_pairs, chunk)))
+        # the interpreter exiting, which waits for submitted work) waits a few seconds. The
+        # first submits start the workers.
+        with _sigint_held():
+            for chunk in islice(queue, 2 * workers):
+                inflight.append((chunk, pool.submit(_estimate_pairs, chunk)))
         while inflight:
             chunk, found = inflight.popleft()
             for (s, v), estimate in zip(chunk, found.result(), strict=True):
