@@ -34,7 +34,6 @@ Nothing here calls viser.
 
 from __future__ import annotations
 
-import hashlib
 import logging
 import math
 import threading
@@ -48,7 +47,7 @@ import numpy as np
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session, sessionmaker
 
-from core.views.capture import CaptureSet, capture_grid, stored_view_layout
+from core.views.capture import CaptureSet, capture_digest, capture_grid, stored_view_layout
 from core.views.estimates import CaptureEstimates
 from core.views.posediff import ESTIMATOR_VERSION, extract_features
 from core.views.scan import StoredViewIndex
@@ -214,7 +213,7 @@ def load_or_build_views(
     return ViewDatabase(ids, poses, index)
 
 
-_LAYOUTS: dict[tuple[str, str, int, int, bool, str], tuple[int, ...]] = {}
+_LAYOUTS: dict[tuple[str, int, int, bool, str], tuple[int, ...]] = {}
 """The memo of :func:`view_layout`: key -> the chosen capture indices (immutable)."""
 
 
@@ -228,9 +227,9 @@ def view_layout(world: World, capture: CaptureSet, config: TeachConfig) -> np.nd
 
     The layout is memoised for the life of the process, because every fresh database
     (every test that starts an app) would otherwise pay the views ahead again. The memo's
-    key is what decides the layout: a digest of the map (:func:`map_digest`), a digest of
-    the capture poses (the lattice and the headings drawn from ``config.capture_seed``;
-    the panoramas follow from map and poses), ``views_seed``, the number of views,
+    key is what decides the layout: a digest of the map and the capture poses (the lattice
+    and the headings drawn from ``config.capture_seed``; the panoramas follow from them:
+    :func:`core.views.capture.capture_digest`), ``views_seed``, the number of views,
     ``views_ahead`` and, with them, :data:`core.views.posediff.ESTIMATOR_VERSION`. It holds
     the indices as a tuple and every call returns a new array, so no caller can change it.
     Two threads that miss at once both compute the same layout; the second one stored wins.
@@ -241,10 +240,9 @@ def view_layout(world: World, capture: CaptureSet, config: TeachConfig) -> np.nd
         config: ``n_views``, ``views_seed`` and ``views_ahead`` are read.
     """
     n_views = min(config.n_views, len(capture))
-    poses = hashlib.sha256(np.ascontiguousarray(capture.poses, dtype=np.float64).tobytes())
     version = ESTIMATOR_VERSION if config.views_ahead else ""
-    key = (map_digest(world), poses.hexdigest(), config.views_seed, n_views,
-           config.views_ahead, version)  # fmt: skip
+    key = (capture_digest(world, capture), config.views_seed, n_views, config.views_ahead,
+           version)  # fmt: skip
     chosen = _LAYOUTS.get(key)
     if chosen is None:
         log.info("laying out %d stored views of map %r (views ahead: %s; 15-40 s with them)",
@@ -260,21 +258,6 @@ def view_layout(world: World, capture: CaptureSet, config: TeachConfig) -> np.nd
         log.info("%d stored views of map %r laid out as before in this process",
                  n_views, world.name)  # fmt: skip
     return np.array(chosen, dtype=np.int64)
-
-
-def map_digest(world: World) -> str:
-    """sha256 (hex) of what defines the map: name, walls, doors, rooms, trash cans (and
-    where they stand), starts, wall height and topological nodes.
-
-    Not ``world.source_json``: a world built from a dict has none, and
-    :meth:`~core.world.model.World.with_trash_can_at` keeps its map's text.
-    """
-    digest = hashlib.sha256(repr((world.name, world.walls, world.doors, world.rooms,
-                                  world.trash_cans, world.starts,
-                                  world.wall_height)).encode())  # fmt: skip
-    for array in (world.nodes.xy, world.nodes.neighbors):
-        digest.update(np.ascontiguousarray(array).tobytes())
-    return digest.hexdigest()
 
 
 class TeachingService:

@@ -21,7 +21,7 @@ from core.views.capture import CaptureSet, capture_grid, stored_view_layout
 from core.views.estimates import CaptureEstimates
 from core.views.posediff import PoseDiff
 from core.world import load_world
-from core.world.model import World
+from core.world.model import World, map_digest
 from server.app import create_app
 from server.settings import Settings
 from server.teach_controller import lag_steps
@@ -30,7 +30,6 @@ from server.teaching import (
     MODE,
     TeachConfig,
     TeachingService,
-    map_digest,
     view_layout,
 )
 from storage.db import make_engine, session_factory, transaction

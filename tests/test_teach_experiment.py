@@ -5,7 +5,6 @@ from __future__ import annotations
 
 import json
 import re
-from dataclasses import astuple
 from pathlib import Path
 
 import pytest
@@ -14,6 +13,7 @@ from sqlalchemy import func, select
 from server.cli import main
 from storage.db import make_engine, session_factory, transaction
 from storage.models import PoseEstimate
+from tests.test_views_posediff import _same_estimate
 
 pytestmark = pytest.mark.slow
 
@@ -95,8 +95,7 @@ def test_worker_processes_compute_the_same_estimates() -> None:
     for s, v in pairs:
         got, want = cache.get(s, v), here(s, v)
         assert got is not None
-        assert all(a == b or (a != a and b != b)  # NaN equals NaN
-                   for a, b in zip(astuple(got), astuple(want), strict=True)), (s, v)  # fmt: skip
+        assert _same_estimate(got, want), (s, v)
     assert sum(cache.get(s, v).feasible for s, v in pairs) > 0
 
 

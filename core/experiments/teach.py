@@ -16,7 +16,6 @@ to stderr.
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import os
 import sys
@@ -32,6 +31,7 @@ from core.views.ahead import ahead_pairs
 from core.views.cache import MemoryPoseDiffCache, PoseDiffCache
 from core.views.capture import (
     CaptureSet,
+    capture_digest,
     capture_grid,
     choose_stored_views,
     corridor_walk,
@@ -235,11 +235,9 @@ def _plots(out: Path, world, capture, views, values: dict[str, np.ndarray], curv
 def cache_key(world: World, seed: int, capture: CaptureSet) -> str:
     """The name of a capture set's estimates, which are keyed by pairs of capture poses
     ``(current pose, pose of the stored view)``: the seed, a digest of the map and the capture
-    poses (the panoramas follow from them) and the estimator's version."""
-    digest = hashlib.sha1(world.source_json.encode())
-    digest.update(np.ascontiguousarray(capture.poses, dtype=np.float64).tobytes())
-    return (f"teach seed={seed} captures={len(capture)} poses={digest.hexdigest()[:16]} "
-            f"estimator={ESTIMATOR_VERSION}")  # fmt: skip
+    poses (:func:`~core.views.capture.capture_digest`) and the estimator's version."""
+    return (f"teach seed={seed} captures={len(capture)} "
+            f"poses={capture_digest(world, capture)[:16]} estimator={ESTIMATOR_VERSION}")
 
 
 def _npz_cache(out: Path, key: str) -> MemoryPoseDiffCache:

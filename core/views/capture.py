@@ -13,6 +13,7 @@ motion emulator only -- nothing that learns or navigates reads them.
 
 from __future__ import annotations
 
+import hashlib
 from collections.abc import Callable
 from dataclasses import dataclass
 from typing import TYPE_CHECKING
@@ -22,13 +23,14 @@ import numpy as np
 from core.geometry import cast_rays
 from core.sim.camera import render_panorama
 from core.sim.lighting import Lighting
-from core.world.model import World
+from core.world.model import World, map_digest
 
 if TYPE_CHECKING:
     from core.views.posediff import PoseDiff
 
 __all__ = [
     "CaptureSet",
+    "capture_digest",
     "capture_grid",
     "choose_stored_views",
     "corridor_walk",
@@ -70,6 +72,14 @@ class CaptureSet:
 
     def __len__(self) -> int:
         return int(self.poses.shape[0])
+
+
+def capture_digest(world: World, capture: CaptureSet) -> str:
+    """sha256 (hex) of what decides a capture grid's panoramas: the map
+    (:func:`core.world.model.map_digest`) and the capture poses."""
+    digest = hashlib.sha256(map_digest(world).encode())
+    digest.update(np.ascontiguousarray(capture.poses, dtype=np.float64).tobytes())
+    return digest.hexdigest()
 
 
 def lattice_neighbors(

@@ -7,6 +7,7 @@ perception read the precomputed arrays in :class:`SegmentArrays`.
 
 from __future__ import annotations
 
+import hashlib
 from dataclasses import dataclass, field
 from functools import cached_property
 
@@ -207,3 +208,18 @@ class World:
             self.wall_height,
             self.source_json,
         )
+
+
+def map_digest(world: World) -> str:
+    """sha256 (hex) of what defines the map: name, walls, doors, rooms, trash cans (and
+    where they stand), starts, wall height and topological nodes.
+
+    Not ``world.source_json``: a world built from a dict has none, and
+    :meth:`~core.world.model.World.with_trash_can_at` keeps its map's text.
+    """
+    digest = hashlib.sha256(repr((world.name, world.walls, world.doors, world.rooms,
+                                  world.trash_cans, world.starts,
+                                  world.wall_height)).encode())  # fmt: skip
+    for array in (world.nodes.xy, world.nodes.neighbors):
+        digest.update(np.ascontiguousarray(array).tobytes())
+    return digest.hexdigest()
