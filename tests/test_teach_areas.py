@@ -26,17 +26,20 @@ def report() -> dict:
     # 3 m areas stand in for the images: inside the ideal ones, with no false area
     small, ideal, sight = areas(3.0), areas(8.0), areas(np.inf)
     dests = {t: destination_mask(ideal, EmulatedTeacher(world, t)) for t in ("A", "B", "Lab")}
-    return area_report(area_variants(small, ideal, sight.feasible_mask), dests)
+    return area_report(area_variants(small, ideal, sight.feasible_mask), dests, 0)
 
 
 def test_ideal_areas_let_every_pose_reach_every_room(report: dict) -> None:
     for task in report["ideal"]["tasks"].values():
-        assert task["bound"] == 1.0 and task["planner_success"] >= 0.95
+        assert task["bound"] == task["homing_bound"] == 1.0
+        assert task["planner_success"] >= 0.95
 
 
 def test_without_the_links_through_doors_most_poses_are_cut_off(report: dict) -> None:
     for name, task in report["ideal_without_door_links"]["tasks"].items():
-        assert task["bound"] < 0.5, name  # measured 0.40, 0.13, 0.33
+        assert task["homing_bound"] < 0.5, name  # measured 0.40, 0.13, 0.33
+        # every pose still has some view, so no random step gets round the cut
+        assert task["bound"] == task["homing_bound"], name
 
 
 def test_combining_with_areas_inside_the_ideal_ones(report: dict) -> None:

@@ -45,13 +45,17 @@ def test_second_run_reads_every_estimate_from_the_database(
         assert task["planner_success"] <= task["reachable"]
         assert task["untrained_success"] <= task["reachable"]
         assert allow["images"]["tasks"][name]["bound"] == task["reachable"]
-        # the views ahead let the robot go both ways along the corridors: the image areas'
-        # bound is 0.83 / 0.82 / 0.92 (0.41 / 0.28 / 0.32 with the views spread by distance)
-        assert task["reachable"] >= 0.75, name
+        assert allow["images"]["tasks"][name]["homing_bound"] == task["reachable_homing"]
+        assert task["reachable_homing"] <= task["reachable"]
+        # the views ahead let the robot go both ways along the corridors: homing on the image
+        # areas reaches the room from 0.83 / 0.82 / 0.92 of the poses (0.41 / 0.28 / 0.32 with
+        # the views spread by distance); the random steps where no view is feasible, from all
+        assert task["reachable_homing"] >= 0.75, name
         # the ideal areas (line of sight within 8 m) link nearly every pose; with 43 views,
         # 42 of them in doorways and along the corridors (the views ahead), some room poses
         # see no view that leads on (0.948 / 0.933 / 0.985)
-        assert allow["ideal"]["tasks"][name]["bound"] >= max(0.93, task["reachable"])
+        ideal = allow["ideal"]["tasks"][name]["homing_bound"]
+        assert ideal >= max(0.93, task["reachable_homing"])
     engine.dispose()
 
 

@@ -5,7 +5,13 @@ from __future__ import annotations
 import numpy as np
 
 from core.views.capture import CaptureSet, choose_stored_views
-from core.views.training import ViewWorld, decision_due, greedy_success, target_candidates
+from core.views.training import (
+    ViewWorld,
+    decision_due,
+    greedy_success,
+    reachable,
+    target_candidates,
+)
 
 
 def _line_world(n: int = 7) -> ViewWorld:
@@ -52,13 +58,20 @@ def test_greedy_success_line():
     world = _line_world()
     dest = np.zeros(7, dtype=bool)
     dest[6] = True
-    assert greedy_success(world, np.array([0.0, 1.0, 2.0]), dest) == 1.0
+    assert greedy_success(world, np.array([0.0, 1.0, 2.0]), dest, np.random.default_rng(0)) == 1.0
     # values falling towards the goal send every robot away from it: without memory the
     # rate measures the values, not a search by the controller (with memory, see
     # tests/test_views_memory.py)
     falling = np.array([2.0, 1.0, 0.0])
-    assert np.isclose(greedy_success(world, falling, dest, memory=False), 1 / 7)
-    # with no feasible view anywhere the robots stay put: only the goal pose succeeds
+    assert np.isclose(
+        greedy_success(world, falling, dest, np.random.default_rng(0), memory=False), 1 / 7
+    )
+
+
+def test_with_no_feasible_view_the_robots_step_to_random_neighbours():
+    world = _line_world()
+    dest = np.zeros(7, dtype=bool)
+    dest[6] = True
     blind = ViewWorld(
         world.capture,
         world.views,
@@ -67,7 +80,25 @@ def test_greedy_success_line():
         world.move,
         np.zeros((7, 3), dtype=bool),
     )
-    assert np.isclose(greedy_success(blind, np.array([0.0, 1.0, 2.0]), dest), 1 / 7)
+    values = np.array([0.0, 1.0, 2.0])
+    # one step: the goal pose, and the robot at pose 5 when it draws 6 of its neighbours 4
+    # and 6 (each with probability 1/2): 400 seeds, within 4 sigma of (1 + 1/2) / 7
+    once = [greedy_success(blind, values, dest, np.random.default_rng(k), 1) for k in range(400)]
+    assert set(np.round(np.multiply(once, 7)).tolist()) == {1.0, 2.0}
+    assert abs(np.mean(once) * 7 - 1.5) < 4 * 0.5 / np.sqrt(400)
+    # the same seed, the same draws
+    assert greedy_success(blind, values, dest, np.random.default_rng(3)) == greedy_success(
+        blind, values, dest, np.random.default_rng(3)
+    )
+    # a random walk on seven poses mostly arrives within 100 steps (a 1-D walk from the far
+    # end takes 36 steps on average); no values steer it, so any values give the same rate
+    many = greedy_success(blind, values, dest, np.random.default_rng(1))
+    assert many > 0.7
+    assert greedy_success(blind, -values, dest, np.random.default_rng(1)) == many
+    # and the bound counts those steps: every pose may reach the goal by chance, none by
+    # homing on a view
+    assert reachable(blind, dest).all()
+    assert reachable(blind, dest, wander=False).tolist() == dest.tolist()
 
 
 def test_choose_stored_views_includes_doorways():

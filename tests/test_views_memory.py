@@ -67,9 +67,11 @@ def test_memory_breaks_the_two_pose_cycle():
     values = np.array([1.0, 2.0, 1.0, 3.0])
     dest = np.array([False, False, False, False, True])
     # memoryless: from B's pose the tie goes back to A, from A's pose B is best again
-    assert greedy_success(world, values, dest, memory=False) == pytest.approx(2 / 5)
+    assert greedy_success(
+        world, values, dest, np.random.default_rng(0), memory=False
+    ) == pytest.approx(2 / 5)
     # with memory A waits after being dropped, so the robot takes C and sees the goal
-    assert greedy_success(world, values, dest, memory=True) == 1.0
+    assert greedy_success(world, values, dest, np.random.default_rng(0), memory=True) == 1.0
     assert reachable(world, dest).all()
 
 
@@ -81,8 +83,10 @@ def test_memory_tries_the_second_choice_which_is_a_little_search():
     dest = np.zeros(7, dtype=bool)
     dest[6] = True
     falling = np.array([2.0, 1.0, 0.0])
-    assert greedy_success(world, falling, dest, memory=False) == pytest.approx(1 / 7)
-    assert greedy_success(world, falling, dest, memory=True) == 1.0
+    assert greedy_success(
+        world, falling, dest, np.random.default_rng(0), memory=False
+    ) == pytest.approx(1 / 7)
+    assert greedy_success(world, falling, dest, np.random.default_rng(0), memory=True) == 1.0
 
 
 def test_memory_stays_within_the_bound():
@@ -92,4 +96,7 @@ def test_memory_stays_within_the_bound():
         dest = np.arange(5) == dest_pose
         bound = reachable(world, dest).mean()
         for _ in range(20):
-            assert greedy_success(world, rng.normal(size=4), dest) <= bound + 1e-12
+            assert (
+                greedy_success(world, rng.normal(size=4), dest, np.random.default_rng(0))
+                <= bound + 1e-12
+            )

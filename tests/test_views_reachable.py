@@ -40,10 +40,13 @@ def test_a_gap_between_the_areas_cuts_off_the_poses_behind_it():
     rng = np.random.default_rng(0)
     for _ in range(20):  # no values do better than the bound
         values = rng.normal(size=2)
-        assert greedy_success(world, values, DEST) <= reachable(world, DEST).mean()
+        assert (
+            greedy_success(world, values, DEST, np.random.default_rng(0))
+            <= reachable(world, DEST).mean()
+        )
 
 
 def test_planner_values_are_minus_the_path_length_to_the_destination():
     world = _line([[0], [0, 1], [0, 1], [1], [1]])
     np.testing.assert_allclose(planner_values(world, DEST), [-3.0, 0.0])
-    assert greedy_success(world, planner_values(world, DEST), DEST) == 1.0
+    assert greedy_success(world, planner_values(world, DEST), DEST, np.random.default_rng(0)) == 1.0

@@ -37,7 +37,8 @@ def test_teaching_with_ideal_areas_reaches_the_room():
     vw = build_view_world(cap, views, oracle_estimates(world, cap, views, 8.0))
     teacher = EmulatedTeacher(world, "A")
     dest = destination_mask(vw, teacher)
-    before = greedy_success(vw, init_values(1, len(views), np.random.default_rng(9))[0], dest)
+    untrained = init_values(1, len(views), np.random.default_rng(9))[0]
+    before = greedy_success(vw, untrained, dest, np.random.default_rng(0))
     run = train_task(vw, teacher, np.random.default_rng(0), params=TDParams())
     assert run.signals > 0 and len(run.success) == 50
     assert before < 0.5 and run.success[-1] >= 0.9

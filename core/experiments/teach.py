@@ -376,6 +376,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     areas = area_report(
         area_variants(image_world, ideal_world, sight),
         {t: destination_mask(vw, EmulatedTeacher(world, t)) for t in TASKS},
+        args.seed,
         memory=args.memory,
     )
     params = TDParams(epochs=10) if args.quick else TDParams()
@@ -437,10 +438,15 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
             _log(f"{task} {pol}: success {succ[:, -1].mean():.3f}, epochs_to_90 {e90}")
         untrained = init_values(1, len(views), np.random.default_rng([args.seed, 9]))[0]
         entry["untrained_success"] = greedy_success(
-            vw, untrained, destination_mask(vw, teacher), memory=args.memory
+            vw,
+            untrained,
+            destination_mask(vw, teacher),
+            np.random.default_rng([args.seed, 10]),
+            memory=args.memory,
         )
         allowed = areas["ideal" if args.areas == "oracle" else "images"]["tasks"][task]
         entry["reachable"], entry["planner_success"] = allowed["bound"], allowed["planner_success"]
+        entry["reachable_homing"] = allowed["homing_bound"]
         entry["success_rate"] = entry["policies"][policies[0]]["success_rate"]
         entry["epochs_to_90"] = {
             p: entry["policies"][p]["epochs_to_90_mean_curve"] for p in policies
@@ -473,28 +479,30 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         lines.append(f"| {task} | untrained | {entry['untrained_success']:.3f} | - | - |")
         lines.append(f"| {task} | planner's values | {entry['planner_success']:.3f} | - | - |")
         lines.append(f"| {task} | bound (reachable) | {entry['reachable']:.3f} | - | - |")
+        lines.append(f"| {task} | homing bound | {entry['reachable_homing']:.3f} | - | - |")
     lines += [
         "",
         f"What the areas allow (ideal: line of sight within {args.oracle_radius:g} m; "
         "`core/experiments/teach_areas.py`):",
         "",
         "| areas | views per pose | "
-        + " | ".join(f"{t} bound | {t} planner" for t in TASKS)
+        + " | ".join(f"{t} homing bound | {t} planner" for t in TASKS)
         + " |",
         "| --- | --- | " + " | ".join("--- | ---" for _ in TASKS) + " |",
     ]
     for name, row in areas.items():
         cells = " | ".join(
-            f"{row['tasks'][t]['bound']:.3f} | {row['tasks'][t]['planner_success']:.3f}"
+            f"{row['tasks'][t]['homing_bound']:.3f} | {row['tasks'][t]['planner_success']:.3f}"
             for t in TASKS
         )
         lines.append(f"| {name} | {row['feasible_per_pose']:.2f} | {cells} |")
     lines += [
         "",
         "*planner's values*: the greedy policy with each view valued by minus its path length to",
-        "the destination (read from the hidden poses); *bound*: the fraction of poses from which",
-        "some sequence of feasible targets reaches the destination -- no values and no teacher",
-        "can do better with these areas.",
+        "the destination (read from the hidden poses); *homing bound*: the fraction of poses",
+        "from which some sequence of feasible targets reaches the destination; *bound*: the same",
+        "where a robot with no feasible view may step to any neighbour (the controller's random",
+        "steps there) -- no values and no teacher can do better with these areas.",
     ]
     (out / "report.md").write_text("\n".join(lines) + "\n")
     _log(f"done in {time.perf_counter() - t0:.1f} s -> {out}")

@@ -2,12 +2,15 @@
 
 For the teaching experiment's stored views this compares the image areas with ideal ones
 (line of sight within a radius, from the hidden poses) and with ideal areas that lose or gain
-a part the images differ in. For each it gives, per task, the *bound* (the fraction of capture
-poses from which some sequence of feasible targets reaches the destination:
-:func:`core.views.training.reachable`) and the *planner's success* (the greedy policy with
-each view valued by minus its path length to the destination:
-:func:`core.views.training.planner_values`). A variant whose bound is low cannot be taught,
-so this separates what perception must supply from what the learning must find.
+a part the images differ in. For each it gives, per task, the *homing bound* (the fraction of
+capture poses from which some sequence of feasible targets reaches the destination:
+:func:`core.views.training.reachable` without wandering), the *bound* (the same where robots
+with no feasible view may also step to any neighbour, as the controller's random steps do:
+no policy and no values do better) and the *planner's success* (the greedy policy with each
+view valued by minus its path length to the destination:
+:func:`core.views.training.planner_values`). A variant whose homing bound is low leaves the
+robot to chance, so this separates what perception must supply from what the learning must
+find.
 
 Variants (all over the same stored views and the same motion):
 
@@ -73,14 +76,20 @@ def area_variants(
 
 
 def area_report(
-    variants: dict[str, ViewWorld], destinations: dict[str, np.ndarray], *, memory: bool = True
+    variants: dict[str, ViewWorld],
+    destinations: dict[str, np.ndarray],
+    seed: int,
+    *,
+    memory: bool = True,
 ) -> dict[str, dict[str, object]]:
-    """Per variant: feasible views per pose and, per task, the bound and the planner's
-    success.
+    """Per variant: feasible views per pose and, per task, the bound, the homing bound and
+    the planner's success.
 
     Args:
         variants: from :func:`area_variants`.
         destinations: task -> (N,) bool poses inside its destination.
+        seed: the random steps of the planner's robots where no view is feasible (the same
+            draws for every variant and task).
         memory: whether the planner's controller remembers its trip
             (:func:`~core.views.training.greedy_success`).
     """
@@ -89,8 +98,13 @@ def area_report(
         tasks = {
             task: {
                 "bound": float(reachable(world, dest).mean()),
+                "homing_bound": float(reachable(world, dest, wander=False).mean()),
                 "planner_success": greedy_success(
-                    world, planner_values(world, dest), dest, memory=memory
+                    world,
+                    planner_values(world, dest),
+                    dest,
+                    np.random.default_rng(seed),
+                    memory=memory,
                 ),
             }
             for task, dest in destinations.items()

@@ -175,11 +175,11 @@ def _off(a: np.ndarray, b: np.ndarray) -> np.ndarray:
 
 
 def _bounds(world: World, **worlds: ViewWorld) -> dict[str, dict[str, dict[str, float]]]:
-    """Per view world, per task: the bound and the planner's success (the teaching report's
-    :func:`~core.experiments.teach_areas.area_report`)."""
+    """Per view world, per task: the bounds and the planner's success (the teaching report's
+    :func:`~core.experiments.teach_areas.area_report`, its random steps seeded with 0)."""
     first = next(iter(worlds.values()))
     dests = {t: destination_mask(first, EmulatedTeacher(world, t)) for t in TASKS}
-    return {name: row["tasks"] for name, row in area_report(worlds, dests).items()}
+    return {name: row["tasks"] for name, row in area_report(worlds, dests, 0).items()}
 
 
 def taught_success(world: World, view_world: ViewWorld, seeds: int = TAUGHT_SEEDS,

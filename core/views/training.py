@@ -10,9 +10,11 @@ border of an area X_i or reaches its target (:func:`decision_due`), as in the pa
 ``memory`` (the default) the controller also remembers, during one trip, the targets it has
 just abandoned and prefers other candidates for a few steps
 (:class:`core.views.memory.TripMemory`; without it the robots cycle between two poses at the
-holes of image areas). Nothing else steers the robot, so the greedy success rate measures the
-learned values -- with memory, against untrained values under the same controller, since the
-memory searches a little (:mod:`core.views.memory`). The learner sees only the feasible
+holes of image areas). Where no view is feasible the robot steps to a random neighbour, in
+training and in the greedy success rate alike (the live robot wanders there too). Nothing else
+steers the robot, so the greedy success rate measures the learned values -- with memory and
+the random steps, against untrained values under the same controller, since both search a
+little (:mod:`core.views.memory`). The learner sees only the feasible
 views of each pose (from the pose-difference cache) and the teacher's signals; poses are read
 by the emulator and the teacher only.
 """
@@ -230,6 +232,7 @@ def greedy_success(
     world: ViewWorld,
     values: np.ndarray,
     dest: np.ndarray,
+    rng: np.random.Generator,
     steps: int = 100,
     *,
     memory: bool = True,
@@ -239,15 +242,22 @@ def greedy_success(
     Every capture pose starts one robot (all simulated at once). Whenever a decision is
     due (:func:`decision_due`) a robot takes the highest-valued of its
     :func:`target_candidates` (with ``memory``: less the views its :class:`TripMemory`
-    avoids); every step it moves one grid step towards its target; a robot with no feasible
-    view stays where it is. Nothing but the values steers it (untrained values leave the
-    robots outside the destination going back and forth).
+    avoids); every step it moves one grid step towards its target. A robot with no feasible
+    view steps to a random neighbour (drawn from ``rng``), as in :func:`train_task` and as the
+    live controller wanders, until some view is feasible again. Nothing but the values steers
+    it where views are feasible (untrained values leave the robots outside the destination
+    going back and forth).
 
     Args:
         values: (V,) one task's values.
         dest: (N,) bool, poses inside the destination room.
+        rng: the random steps of robots with no feasible view (pass a generator built
+            from the same seed each time to compare values under the same draws).
         memory: the controller remembers its trip (see the module docstring).
     """
+    nb = world.capture.neighbors
+    free = (nb >= 0).sum(axis=1)  # (N,) neighbours of each pose
+    order = np.argsort(nb < 0, axis=1, kind="stable")  # each row's neighbours first
     pose = np.arange(len(dest))
     previous = pose.copy()
     target = np.full(len(dest), -1, dtype=np.int64)
@@ -265,28 +275,39 @@ def greedy_success(
             trip.step()
         target = chosen
         previous = pose
-        moving = (target >= 0) & ~reached
-        pose = np.where(moving, world.move[pose, np.maximum(target, 0)], pose)
+        pick = (rng.random(len(pose)) * free[pose]).astype(np.int64)  # a uniform neighbour
+        wander = np.where(free[pose] > 0, nb[pose, order[pose, pick]], pose)
+        step = np.where(target >= 0, world.move[pose, np.maximum(target, 0)], wander)
+        pose = np.where(reached, pose, step)
         reached |= dest[pose]
     return float(reached.mean())
 
 
-def reachable(world: ViewWorld, dest: np.ndarray) -> np.ndarray:
+def reachable(world: ViewWorld, dest: np.ndarray, *, wander: bool = True) -> np.ndarray:
     """(N,) bool: the capture poses from which *some* sequence of targets reaches ``dest``.
 
     A robot at pose ``s`` may move one step towards any of its :func:`target_candidates`
     (choosing afresh at every step, which the border rule of :func:`decision_due` only
-    restricts), so this bounds the success of every policy and every set of values: a pose
-    outside it cannot be taught to reach the destination, whatever the teacher does. It is
-    the fixed point of ``R <- R | any_v(candidate(s, v) & R[move(s, v)])`` from ``R = dest``.
+    restricts), or, with none, to any neighbour (the random step of :func:`greedy_success`),
+    so this bounds the success of every policy and every set of values: a pose outside it
+    cannot be taught to reach the destination, whatever the teacher does. It is the fixed
+    point of ``R <- R | any_v(candidate(s, v) & R[move(s, v)]) | (none(s) & any_n R[n])``
+    from ``R = dest``.
 
     Args:
         dest: (N,) bool, poses inside the destination.
+        wander: whether poses with no candidate reach their neighbours (as the controller
+            does); without, they stay put (what homing on the stored views alone reaches).
     """
     cand = target_candidates(world, np.arange(len(dest)))
+    none = ~cand.any(axis=1)
+    nb = world.capture.neighbors
+    valid, hop = nb >= 0, np.maximum(nb, 0)
     reach = np.asarray(dest, dtype=bool).copy()
     while True:
         grown = reach | np.any(cand & reach[world.move], axis=1)
+        if wander:
+            grown |= none & np.any(valid & reach[hop], axis=1)
         if np.array_equal(grown, reach):
             return reach
         reach = grown
@@ -358,6 +379,9 @@ def train_task(
     outside = np.flatnonzero(~dest)
     nb = world.capture.neighbors
     trip = TripMemory(1, len(world.views)) if memory else None
+    # The evaluations' own stream (drawing nothing from ``rng``): the same draws after every
+    # epoch, so the success curve follows the values alone.
+    evaluation = rng.bit_generator.seed_seq.spawn(1)[0]
 
     def start() -> tuple[int, int, int]:
         s0 = int(outside[rng.integers(len(outside))])
@@ -399,7 +423,9 @@ def train_task(
                 s, prev, target = start()
             else:
                 s, prev = s2, s
-        run.success.append(greedy_success(world, values, dest, memory=memory))
+        run.success.append(
+            greedy_success(world, values, dest, np.random.default_rng(evaluation), memory=memory)
+        )
     return run
 
 
