@@ -35,6 +35,11 @@ CHROMIUM_ARGS = [
 ]
 DOCS_SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshot.png"
 SCENE_TIMEOUT_MS = 90_000  # SwiftShader draws about one frame a second here
+RATE_HZ = 2.0
+"""The live session's steps per second in the browser tests. At the default 10 Hz the scene
+updates keep headless Chromium's main thread busy here (SwiftShader, two cores): every
+Playwright action waits for it, and one dropdown choice took 11-14 s against 1-3 s at 2 Hz
+(the whole test 143 s against about 50 s). What is tested is the same at either rate."""
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -56,7 +61,9 @@ def app_url(tmp_path: Path) -> Iterator[str]:
     from server.settings import Settings
 
     port = free_port()
-    settings = Settings(db_url=f"sqlite:///{tmp_path / 'pavlov.db'}", port=port, viser=True)
+    settings = Settings(
+        db_url=f"sqlite:///{tmp_path / 'pavlov.db'}", port=port, viser=True, rate_hz=RATE_HZ
+    )
     with serve_in_thread(create_app(settings), port) as url:
         yield url
 
@@ -140,14 +147,15 @@ def test_label_the_live_grid_in_the_browser(app_url: str, tmp_path: Path) -> Non
         save.click()
         expect(scene.get_by_text("Saved grid #", exact=False)).to_be_visible(timeout=30_000)
 
-        # For the picture: let the robot wander a while, with its trails and cones.
+        # For the picture: let the robot wander a while, with its trails and cones (the
+        # documentation's picture 60 steps, 30 s at RATE_HZ; a test run's 16).
         scene.get_by_text("Wander", exact=True).click()
         expect(page.locator("#mode")).to_have_text("wander", timeout=30_000)
         start = int(page.locator("#step").inner_text())
         page.wait_for_function(
             "(n) => Number(document.getElementById('step').textContent) >= n",
-            arg=start + 60,
-            timeout=60_000,
+            arg=start + (60 if update else 16),
+            timeout=90_000,
         )
         _dismiss_software_rendering_notice(scene)
         _wait_for_scene(viser_frame, SCENE_TIMEOUT_MS)
