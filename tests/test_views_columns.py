@@ -110,3 +110,29 @@ def test_true_pairs_rarely_put_walls_in_free_floor(world):
         if est is not None and est.agreeing >= 70 and est.geometric >= 200:
             conflicts.append(est.conflicting)
     assert np.mean(np.array(conflicts) <= 30) >= 0.9
+
+
+def test_one_vote_per_column_and_cell_equals_the_unique_of_the_encoded_votes():
+    from core.views.columns import _one_vote_per_column
+
+    rng = np.random.default_rng(4)
+    for _ in range(50):
+        n_cols = int(rng.integers(1, 40))
+        per_col = rng.integers(1, 4, size=n_cols)  # each current column has 1-3 pairs
+        ia = np.repeat(np.arange(n_cols), per_col)
+        # each row (a rotation) has its own 6 cells, as the vote grid's index holds the
+        # rotation; few of them, so that repeats within and across columns are common
+        cell = rng.integers(0, 6, size=(7, len(ia))) + 6 * np.arange(7)[:, None]
+        cell[rng.random(cell.shape) < 0.2] = -1  # outside the grid
+        want = np.unique((cell * n_cols + ia[None])[cell >= 0]) // n_cols
+        got = _one_vote_per_column(cell, ia)
+        assert np.array_equal(np.sort(got), np.sort(want))
+
+
+def test_distinct_columns_counts_as_unique_does():
+    from core.views.columns import _distinct_columns
+
+    rng = np.random.default_rng(5)
+    for size in (0, 1, 5, 700, 3000):
+        cols = rng.integers(0, 720, size=size)
+        assert _distinct_columns(cols) == len(np.unique(cols))

@@ -147,18 +147,20 @@ def _peaks(view: ColumnFeatures, cur: ColumnFeatures) -> list[tuple[float, np.nd
     gx, gy = gx.astype(np.int64) + HALF, gy.astype(np.int64) + HALF
     inside = (gx >= 0) & (gx < _NB) & (gy >= 0) & (gy < _NB)
     cell = (np.arange(N_ROT)[:, None] * _NB + gy) * _NB + gx
-    voted = np.unique((cell * len(a) + ia[None])[inside]) // len(a)  # one per column and cell
-    votes = np.bincount(voted, minlength=N_ROT * _NB * _NB)
-    cells = np.unique(voted)
-    top = cells[np.argpartition(votes[cells], -24)[-24:]] if len(cells) > 24 else cells
+    voted = _one_vote_per_column(np.where(inside, cell, -1), ia)
+    cells, votes = np.unique(voted, return_counts=True)  # the voted cells, ascending
+    top = cells[np.argpartition(votes, -24)[-24:]] if len(cells) > 24 else cells
     r0, y0, x0 = np.unravel_index(top, (N_ROT, _NB, _NB))
-    grid = votes.reshape(N_ROT, _NB, _NB)
-    score = np.zeros(len(top))
-    for dr in (-1, 0, 1):
-        for dy in (-1, 0, 1):
-            for dx in (-1, 0, 1):
-                score += grid[(r0 + dr) % N_ROT, np.clip(y0 + dy, 0, _NB - 1),
-                              np.clip(x0 + dx, 0, _NB - 1)]  # fmt: skip
+    # each top cell's votes summed over its 3 x 3 x 3 neighbourhood (rotation wraps, the
+    # translation grid's edge repeats): the (3, 3, 3, T) neighbours looked up in ``cells``
+    step = np.array([-1, 0, 1])[:, None]
+    rr = (r0[None] + step) % N_ROT
+    yy = np.clip(y0[None] + step, 0, _NB - 1)
+    xx = np.clip(x0[None] + step, 0, _NB - 1)
+    near = (rr[:, None, None] * _NB + yy[None, :, None]) * _NB + xx[None, None, :]
+    at = np.minimum(np.searchsorted(cells, near), len(cells) - 1)
+    found = np.where(cells[at] == near, votes[at], 0)
+    score = found.sum(axis=(0, 1, 2)).astype(np.float64)  # integers: exact
     out: list[tuple[float, np.ndarray]] = []
     for j in np.argsort(-score, kind="stable"):
         if len(out) >= 4 or score[j] <= 0:
@@ -170,6 +172,25 @@ def _peaks(view: ColumnFeatures, cur: ColumnFeatures) -> list[tuple[float, np.nd
             continue
         out.append((rot, t))
     return out
+
+
+def _one_vote_per_column(cell: np.ndarray, ia: np.ndarray) -> np.ndarray:
+    """The cells voted, once per current column and cell: ``cell`` is (R, M) (-1 where a
+    vote falls outside the grid), ``ia`` (M,) the current column of each pair, ascending.
+
+    Equal to ``np.unique((cell * n + ia)[cell >= 0]) // n`` as a multiset (a cell's index
+    holds its rotation, so no two rows share a cell), without sorting all the votes: a column's pairs are adjacent in ``ia`` (at most 3 of them, its nearest
+    stored columns), so a vote repeats only among a run of ``ia``; each vote is kept where no
+    earlier pair of the same column in the same rotation voted the same cell.
+    """
+    keep = cell >= 0
+    for lag in (1, 2):  # a column has at most 3 pairs: look back 1 and 2 pairs
+        if cell.shape[1] <= lag:
+            break
+        same_col = ia[lag:] == ia[:-lag]  # (M - lag,)
+        dup = (cell[:, lag:] == cell[:, :-lag]) & same_col[None]
+        keep[:, lag:] &= ~dup
+    return cell[keep]
 
 
 def _verify(
@@ -187,13 +208,20 @@ def _verify(
     ratio = np.hypot(qx, qy) / np.where(seen, cur.rho[col], 1.0)
     log_ratio = np.log(np.maximum(ratio, 1e-9))
     fits = np.flatnonzero(seen & (np.abs(log_ratio) < RANGE_TOL))
-    conflicting = len(np.unique(col[seen & (log_ratio < -FREE_TOL)]))
+    conflicting = _distinct_columns(col[seen & (log_ratio < -FREE_TOL)])
     cols = col[fits]
     diff = ((view.profiles[idx[fits]] - cur.profiles[cols]) ** 2).mean(axis=1)
     agree = (diff < MATCH_RMS**2) & (view.structured[idx[fits]] | cur.structured[cols])
-    geometric = len(np.unique(cols))
-    agreeing = len(np.unique(cols[agree]))
+    geometric = _distinct_columns(cols)
+    agreeing = _distinct_columns(cols[agree])
     return geometric, agreeing, conflicting, p[fits[agree]], cur.xy[cols[agree]]
+
+
+def _distinct_columns(cols: np.ndarray) -> int:
+    """``len(np.unique(cols))`` for column indices in ``[0, WIDTH)``, without sorting."""
+    marks = np.zeros(WIDTH, dtype=bool)
+    marks[cols] = True
+    return int(np.count_nonzero(marks))
 
 
 def _procrustes(p: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray]:
@@ -234,7 +262,7 @@ class ColumnEstimate:
 
 def column_pose_difference(view: ColumnFeatures, current: ColumnFeatures) -> ColumnEstimate | None:
     """The best verified ``(rotation, translation)`` of ``view`` seen from ``current``, or
-    None when no hypothesis was voted (about 1.6 ms)."""
+    None when no hypothesis was voted (about 1.1 ms here)."""
     best: ColumnEstimate | None = None
     for rot, t in _peaks(view, current):
         geometric, agreeing, conflicting, p, q = _verify(view, current, rot, t)
