@@ -108,7 +108,8 @@ class TeachConfig:
     decay: float = 0.95  # epsilon is multiplied by this every `epoch_decisions` decisions
     epoch_decisions: int = 100
     # stored views verified per scan, the best ranked by core.views.scan (None: all of them,
-    # as the teaching experiment's areas; 120-370 ms for 43 depending on the machine)
+    # as the teaching experiment's areas; 113-132 ms for 43 in session 9, 230-370 ms on a
+    # slower machine before the column check was made faster)
     top_k: int | None = None
     vocabulary_seed: int = 0  # draws the scan's visual words from the stored views
     scan_lag_s: float = 0.2  # a decision applies this long (sim time) after its panorama
