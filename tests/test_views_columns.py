@@ -125,7 +125,7 @@ def test_one_vote_per_column_and_cell_equals_the_unique_of_the_encoded_votes():
         cell = rng.integers(0, 6, size=(7, len(ia))) + 6 * np.arange(7)[:, None]
         cell[rng.random(cell.shape) < 0.2] = -1  # outside the grid
         want = np.unique((cell * n_cols + ia[None])[cell >= 0]) // n_cols
-        got = _one_vote_per_column(cell, ia)
+        got = _one_vote_per_column(cell, ia, 3)
         assert np.array_equal(np.sort(got), np.sort(want))
 
 

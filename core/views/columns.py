@@ -147,7 +147,7 @@ def _peaks(view: ColumnFeatures, cur: ColumnFeatures) -> list[tuple[float, np.nd
     gx, gy = gx.astype(np.int64) + HALF, gy.astype(np.int64) + HALF
     inside = (gx >= 0) & (gx < _NB) & (gy >= 0) & (gy < _NB)
     cell = (np.arange(N_ROT)[:, None] * _NB + gy) * _NB + gx
-    voted = _one_vote_per_column(np.where(inside, cell, -1), ia)
+    voted = _one_vote_per_column(np.where(inside, cell, -1), ia, m)
     cells, votes = np.unique(voted, return_counts=True)  # the voted cells, ascending
     top = cells[np.argpartition(votes, -24)[-24:]] if len(cells) > 24 else cells
     r0, y0, x0 = np.unravel_index(top, (N_ROT, _NB, _NB))
@@ -174,19 +174,22 @@ def _peaks(view: ColumnFeatures, cur: ColumnFeatures) -> list[tuple[float, np.nd
     return out
 
 
-def _one_vote_per_column(cell: np.ndarray, ia: np.ndarray) -> np.ndarray:
-    """The cells voted, once per current column and cell: ``cell`` is (R, M) (-1 where a
-    vote falls outside the grid), ``ia`` (M,) the current column of each pair, ascending.
+def _one_vote_per_column(cell: np.ndarray, ia: np.ndarray, per_column: int) -> np.ndarray:
+    """The cells voted, once per current column and cell.
 
     Equal to ``np.unique((cell * n + ia)[cell >= 0]) // n`` as a multiset (a cell's index
-    holds its rotation, so no two rows share a cell), without sorting all the votes: a column's pairs are adjacent in ``ia`` (at most 3 of them, its nearest
-    stored columns), so a vote repeats only among a run of ``ia``; each vote is kept where no
-    earlier pair of the same column in the same rotation voted the same cell.
+    holds its rotation, so no two rows share a cell), without sorting all the votes. A
+    column's pairs are adjacent in ``ia``, at most ``per_column`` of them (its nearest stored
+    columns), so a vote can repeat only within such a run: each vote is kept where no
+    earlier pair of the same column voted the same cell in the same rotation.
+
+    Args:
+        cell: (R, M) int64 cells voted per rotation and pair, -1 outside the grid.
+        ia: (M,) the current column of each pair, ascending.
+        per_column: the most pairs any column has.
     """
     keep = cell >= 0
-    for lag in (1, 2):  # a column has at most 3 pairs: look back 1 and 2 pairs
-        if cell.shape[1] <= lag:
-            break
+    for lag in range(1, min(per_column, cell.shape[1])):  # look back within a column's run
         same_col = ia[lag:] == ia[:-lag]  # (M - lag,)
         dup = (cell[:, lag:] == cell[:, :-lag]) & same_col[None]
         keep[:, lag:] &= ~dup
