@@ -144,6 +144,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
             scene_class, _ = _load_scene()
             services = SceneServices(app, sessions, runner)
             scene = scene_class(live, host="127.0.0.1", port=settings.viser_port,
+                                max_fps=settings.scene_fps,
                                 save_grid=app.state.save_grid,
                                 teaching=app.state.teaching,
                                 get_counts=partial(count_grid_labels, sessions),

@@ -87,7 +87,15 @@ def _parser() -> argparse.ArgumentParser:
     _add_db(serve)
     _add_map(serve)
     serve.add_argument("--seed", type=int, default=0)
-    serve.add_argument("--rate", type=float, default=10.0, help="simulation steps per second")
+    serve.add_argument("--rate", type=_rate, default=10.0,
+                       help="simulation steps per second (0.5 to 50)")  # fmt: skip
+    serve.add_argument(
+        "--scene-fps",
+        type=_scene_fps,
+        default=10.0,
+        help="the most scene frames a second sent to the browser (fewer for a browser "
+        "without a GPU; the simulation keeps its rate)",
+    )
     serve.add_argument("--no-viser", action="store_true", help="the API alone, without the scene")
 
     db = commands.add_parser("db", help="database maintenance")
@@ -121,6 +129,36 @@ def _add_db(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--db", metavar="URL", help="SQLAlchemy URL (default: SQLite in user data)")
 
 
+def _number(text: str) -> float:
+    """A command-line number, or the error argparse reports."""
+    try:
+        return float(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a number, got {text!r}") from None
+
+
+def _rate(text: str) -> float:
+    """``--rate``: steps per second in the live session's range."""
+    from server.live import checked_rate
+
+    try:
+        return checked_rate(_number(text))
+    except ValueError as err:
+        raise argparse.ArgumentTypeError(str(err)) from None
+
+
+def _scene_fps(text: str) -> float:
+    """``--scene-fps``: frames a second, more than 0 and at most ``MAX_SCENE_FPS``."""
+    from server.settings import MAX_SCENE_FPS
+
+    fps = _number(text)
+    if not 0.0 < fps <= MAX_SCENE_FPS:
+        raise argparse.ArgumentTypeError(
+            f"must be more than 0 and at most {MAX_SCENE_FPS:g}, got {text}"
+        )
+    return fps
+
+
 def _add_map(parser: argparse.ArgumentParser) -> None:
     parser.add_argument("--map", metavar="FILE", help="map file (default: the built-in office)")
 
@@ -152,7 +190,8 @@ def _serve(args: argparse.Namespace) -> int:
     _world(args)  # a bad map fails here, before anything starts
     _checked_engine(args.db).dispose()  # so does a database that cannot be reached
     settings = Settings(host=args.host, port=args.port, db_url=args.db, map_path=args.map,
-                        seed=args.seed, rate_hz=args.rate, viser=not args.no_viser)  # fmt: skip
+                        seed=args.seed, rate_hz=args.rate, scene_fps=args.scene_fps,
+                        viser=not args.no_viser)  # fmt: skip
     app = create_app(settings)
     print(f"pavlov: serving on http://{args.host}:{args.port}/", file=sys.stderr)
     uvicorn.run(app, host=args.host, port=args.port, timeout_graceful_shutdown=3)

@@ -35,6 +35,19 @@ MODES = ("manual", "wander")
 A :class:`Controller` installed with :meth:`LiveSession.set_controller` adds a mode
 of its own name (``navigate``, ``recycle``, ``teach``)."""
 
+MIN_RATE_HZ, MAX_RATE_HZ = 0.5, 50.0
+"""The simulation rates a session accepts, steps per second."""
+
+
+def checked_rate(rate_hz: float) -> float:
+    """``rate_hz`` as a float, or ValueError when it lies outside
+    [:data:`MIN_RATE_HZ`, :data:`MAX_RATE_HZ`] (NaN included)."""
+    if not MIN_RATE_HZ <= rate_hz <= MAX_RATE_HZ:
+        raise ValueError(
+            f"rate must be between {MIN_RATE_HZ:g} and {MAX_RATE_HZ:g} Hz, got {rate_hz}"
+        )
+    return float(rate_hz)
+
 
 class Controller(Protocol):
     """A behaviour that drives the live robot one step at a time (on the sim thread).
@@ -106,7 +119,7 @@ class LiveSession:
         self.world = world
         self.sim = PavlovSim(world, sim_config)
         self.grid = OccupancyGrid(self.sim.config.sonar)
-        self.rate_hz = rate_hz
+        self.rate_hz = checked_rate(rate_hz)
         self.mode = "manual"
         self.controller: Controller | None = None
         self.paused = False
@@ -211,10 +224,8 @@ class LiveSession:
         self._publish()
 
     def set_rate(self, rate_hz: float) -> None:
-        """Steps per second (0.5 to 50)."""
-        if not 0.5 <= rate_hz <= 50.0:
-            raise ValueError(f"rate must be between 0.5 and 50 Hz, got {rate_hz}")
-        self.rate_hz = float(rate_hz)
+        """Steps per second (:data:`MIN_RATE_HZ` to :data:`MAX_RATE_HZ`)."""
+        self.rate_hz = checked_rate(rate_hz)
         self._publish()
 
     def reset(self, seed: int | None = None) -> None:

@@ -6,6 +6,9 @@ from dataclasses import dataclass
 
 from storage.db import default_database_url
 
+MAX_SCENE_FPS = 60.0
+"""The most scene frames a second that can be asked for."""
+
 
 @dataclass(frozen=True)
 class Settings:
@@ -17,6 +20,9 @@ class Settings:
     map_path: str | None = None  # a map file; None (or "builtin"): the built-in office map
     seed: int = 0  # the live session's first seed
     rate_hz: float = 10.0  # simulation steps per second
+    # the most scene frames a second sent to the browsers (a browser without a GPU keeps up
+    # with fewer; the simulation's rate is unchanged)
+    scene_fps: float = 10.0
     viser: bool = True  # start the viser scene and serve its client under /viser/
     viser_port: int = 0  # the scene's loopback port; 0 picks a free one
     start_sim: bool = True  # step on a thread; False leaves stepping to explicit "step" commands

@@ -35,11 +35,11 @@ CHROMIUM_ARGS = [
 ]
 DOCS_SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshot.png"
 SCENE_TIMEOUT_MS = 90_000  # SwiftShader draws about one frame a second here
-RATE_HZ = 2.0
-"""The live session's steps per second in the browser tests. At the default 10 Hz the scene
-updates keep headless Chromium's main thread busy here (SwiftShader, two cores): every
-Playwright action waits for it, and one dropdown choice took 11-14 s against 1-3 s at 2 Hz
-(the whole test 143 s against about 50 s). What is tested is the same at either rate."""
+SCENE_FPS = 2.0
+"""The scene's frames a second in the browser tests (``Settings.scene_fps``; the simulation
+keeps its default 10 Hz). At 10 frames a second the scene updates keep headless Chromium's
+main thread busy here (SwiftShader, two cores): every Playwright action waits for it, and one
+dropdown choice took 11-14 s against 1-3 s at 2 (the whole test 143 s against about 60 s)."""
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -62,7 +62,7 @@ def app_url(tmp_path: Path) -> Iterator[str]:
 
     port = free_port()
     settings = Settings(
-        db_url=f"sqlite:///{tmp_path / 'pavlov.db'}", port=port, viser=True, rate_hz=RATE_HZ
+        db_url=f"sqlite:///{tmp_path / 'pavlov.db'}", port=port, viser=True, scene_fps=SCENE_FPS
     )
     with serve_in_thread(create_app(settings), port) as url:
         yield url
@@ -148,7 +148,7 @@ def test_label_the_live_grid_in_the_browser(app_url: str, tmp_path: Path) -> Non
         expect(scene.get_by_text("Saved grid #", exact=False)).to_be_visible(timeout=30_000)
 
         # For the picture: let the robot wander a while, with its trails and cones (the
-        # documentation's picture 60 steps, 30 s at RATE_HZ; a test run's 16).
+        # documentation's picture 60 steps; a test run's 16).
         scene.get_by_text("Wander", exact=True).click()
         expect(page.locator("#mode")).to_have_text("wander", timeout=30_000)
         start = int(page.locator("#step").inner_text())

@@ -16,7 +16,7 @@ import httpx
 import pytest
 
 from server.inprocess import free_port, serve_in_thread
-from tests.test_browser import RATE_HZ, _require_chromium, chromium_page, open_scene
+from tests.test_browser import SCENE_FPS, _require_chromium, chromium_page, open_scene
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
@@ -32,7 +32,8 @@ def running_app(tmp_path: Path) -> Iterator[tuple[str, object]]:
     from server.settings import Settings
 
     port = free_port()
-    settings = Settings(db_url=f"sqlite:///{tmp_path / 'pavlov.db'}", port=port, rate_hz=RATE_HZ)
+    db_url = f"sqlite:///{tmp_path / 'pavlov.db'}"
+    settings = Settings(db_url=db_url, port=port, scene_fps=SCENE_FPS)
     app = create_app(settings)
     with serve_in_thread(app, port) as url:
         yield url, app

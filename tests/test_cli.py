@@ -80,6 +80,25 @@ def test_serve_with_a_bad_map_exits_2_naming_the_field(bad_map: Path) -> None:
     )
 
 
+@pytest.mark.parametrize(
+    ("args", "message"),
+    [
+        (["--rate", "0"], "argument --rate: rate must be between 0.5 and 50 Hz, got 0.0"),
+        (["--rate", "51"], "argument --rate: rate must be between 0.5 and 50 Hz, got 51.0"),
+        (["--rate", "fast"], "argument --rate: must be a number, got 'fast'"),
+        (["--scene-fps", "0"], "argument --scene-fps: must be more than 0 and at most 60, got 0"),
+        (["--scene-fps", "nan"], "argument --scene-fps: must be more than 0 and at most 60, got"),
+    ],
+)
+def test_serve_refuses_a_rate_out_of_range_before_starting(
+    args: list[str], message: str, capsys: pytest.CaptureFixture
+) -> None:
+    with pytest.raises(SystemExit) as stopped:
+        main(["serve", *args, "--port", "1"])
+    assert stopped.value.code == 2
+    assert f"pavlov serve: error: {message}" in capsys.readouterr().err
+
+
 def test_missing_map_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     missing = tmp_path / "nowhere.json"
     url = f"sqlite:///{tmp_path / 'c.sqlite'}"

@@ -311,3 +311,19 @@ def test_the_proxy_refuses_when_viser_is_not_running() -> None:
         TestClient(app).websocket_connect("/viser", subprotocols=[SUBPROTOCOL]) as ws,
     ):
         ws.receive_bytes()
+
+
+@pytest.mark.parametrize("fps", [0.0, -1.0, 61.0, float("nan")])
+def test_a_frame_rate_out_of_range_is_refused(live: LiveSession, fps: float) -> None:
+    with pytest.raises(ValueError, match="max_fps must be in"):
+        SceneAdapter(live, port=0, max_fps=fps)
+
+
+def test_the_frame_rate_is_the_one_asked_for(live: LiveSession) -> None:
+    assert SceneAdapter(live, port=0, max_fps=2.5).max_fps == pytest.approx(2.5)
+
+
+@pytest.mark.parametrize("rate", [0.0, 0.4, 51.0, float("nan")])
+def test_a_session_refuses_a_rate_out_of_range(world, rate: float) -> None:
+    with pytest.raises(ValueError, match="rate must be between 0.5 and 50 Hz"):
+        LiveSession(world, rate_hz=rate)

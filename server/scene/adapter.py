@@ -37,6 +37,7 @@ from server.scene.robot import RobotView
 from server.scene.teach import Teaching, TeachPanel
 from server.scene.training import JobStatus, Promote, StartJob, TrainingPanel
 from server.scene.world import add_world
+from server.settings import MAX_SCENE_FPS
 
 log = logging.getLogger(__name__)
 
@@ -56,7 +57,8 @@ class SceneAdapter:
         get_counts: optional, the labelled-grid counts by direction and feature
             (see :data:`server.scene.gui.GetCounts`); without it the panel counts the
             saves of this session.
-        max_fps: the most frames a second pushed to the browsers.
+        max_fps: the most frames a second pushed to the browsers, in
+            (0, :data:`~server.settings.MAX_SCENE_FPS`] (``pavlov serve --scene-fps``).
         get_detector: optional, returns the live (promoted) feature detector or None.
             While it returns a model, its prediction per direction is drawn beside the
             oracle's on the grid (the updater owns :meth:`set_prediction` then), and
@@ -109,6 +111,8 @@ class SceneAdapter:
         self._requested_port = port
         self._save_grid = save_grid
         self._get_counts = get_counts
+        if not 0.0 < max_fps <= MAX_SCENE_FPS:
+            raise ValueError(f"max_fps must be in (0, {MAX_SCENE_FPS:g}], got {max_fps}")
         self._min_interval = 1.0 / max_fps
         self.server: viser.ViserServer | None = None
         self.robot: RobotView | None = None
@@ -125,6 +129,11 @@ class SceneAdapter:
         self._listening = False
 
     # ------------------------------------------------------------------ lifecycle
+
+    @property
+    def max_fps(self) -> float:
+        """The most frames a second pushed to the browsers."""
+        return 1.0 / self._min_interval
 
     @property
     def port(self) -> int | None:
