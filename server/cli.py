@@ -149,10 +149,10 @@ def _rate(text: str) -> float:
 
 def _scene_fps(text: str) -> float:
     """``--scene-fps``: frames a second, more than 0 and at most ``MAX_SCENE_FPS``."""
-    from server.settings import MAX_SCENE_FPS
+    from server.settings import MAX_SCENE_FPS, valid_scene_fps
 
     fps = _number(text)
-    if not 0.0 < fps <= MAX_SCENE_FPS:
+    if not valid_scene_fps(fps):
         raise argparse.ArgumentTypeError(
             f"must be more than 0 and at most {MAX_SCENE_FPS:g}, got {text}"
         )

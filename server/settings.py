@@ -10,6 +10,11 @@ MAX_SCENE_FPS = 60.0
 """The most scene frames a second that can be asked for."""
 
 
+def valid_scene_fps(fps: float) -> bool:
+    """Whether ``fps`` is more than 0 and at most :data:`MAX_SCENE_FPS` (NaN is not)."""
+    return 0.0 < fps <= MAX_SCENE_FPS
+
+
 @dataclass(frozen=True)
 class Settings:
     """Everything :func:`server.app.create_app` needs; the defaults are ``pavlov serve``'s."""

@@ -27,14 +27,12 @@ import numpy as np
 
 from core.experiments.teach_areas import area_report, area_variants
 from core.geometry import line_of_sight
-from core.views.ahead import ahead_pairs
 from core.views.cache import MemoryPoseDiffCache, PoseDiffCache
 from core.views.capture import (
     CaptureSet,
     capture_digest,
     capture_grid,
     choose_stored_views,
-    corridor_walk,
     stored_view_layout,
 )
 from core.views.estimates import CachedEstimates, CaptureEstimates, compute_estimates
@@ -72,6 +70,7 @@ def experiment_layout(
     doorway_views: bool = True,
     n_views: int = N_VIEWS,
     estimate: Callable[[int, int], PoseDiff] | None = None,
+    prefetch: Callable[[list[tuple[int, int]]], object] | None = None,
 ) -> np.ndarray:
     """The experiment's ``n_views`` stored views (capture indices).
 
@@ -79,11 +78,12 @@ def experiment_layout(
     corridor junctions first; with ``estimate``, the views ahead along the corridors,
     :mod:`core.views.ahead`, 15-40 s of pose differences on the built-in map; the rest
     spread by travel distance, corridors denser); without, farthest-point sampling over
-    straight-line distance from a first view drawn from ``[seed, 1]``.
+    straight-line distance from a first view drawn from ``[seed, 1]``. ``prefetch`` is given
+    the views ahead's pairs before they are read (see ``stored_view_layout``).
     """
     rng = np.random.default_rng([seed, 1])
     if doorway_views:
-        return stored_view_layout(world, capture, n_views, rng, estimate)
+        return stored_view_layout(world, capture, n_views, rng, estimate, prefetch)
     return choose_stored_views(capture.poses[:, :2], n_views, rng)
 
 
@@ -337,10 +337,6 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     key = cache_key(world, args.seed, capture)
     cache = pose_cache(args.db, world, key) if args.db is not None else _npz_cache(out, key)
     estimates = CachedEstimates(CaptureEstimates(capture), cache)
-    # The layout's pose differences, beforehand (not for a --views the layout refuses).
-    if args.doorway_views and args.ahead and 0 < args.views <= len(capture):
-        walk_pairs = ahead_pairs(capture, corridor_walk(world, capture))
-        compute_estimates(estimates, walk_pairs, args.workers)
     try:
         views = experiment_layout(
             world,
@@ -349,6 +345,8 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
             doorway_views=args.doorway_views,
             n_views=args.views,
             estimate=estimates if args.ahead else None,
+            # the layout's pose differences, all at once by the workers
+            prefetch=lambda pairs: compute_estimates(estimates, pairs, args.workers),
         )
     except ValueError as err:  # --views out of range
         raise SystemExit(f"--views {args.views}: {err}") from None

@@ -73,6 +73,7 @@ def views_ahead(
     distances: np.ndarray,
     *,
     radius: float = AHEAD_RADIUS_M,
+    prefetch: Callable[[list[tuple[int, int]]], object] | None = None,
 ) -> list[int]:
     """Views that cover the directed links among the ``walk`` poses (the module docstring).
 
@@ -91,6 +92,8 @@ def views_ahead(
         distances: (N, N) travel distances, metres
             (:func:`core.views.capture.travel_distances`).
         radius: metres, see :data:`AHEAD_RADIUS_M`.
+        prefetch: called once with the pairs :func:`ahead_pairs` names, before any of them
+            is read (a caller may compute them at once, in parallel), or None.
 
     Returns:
         The added capture indices, in the order chosen.
@@ -99,7 +102,10 @@ def views_ahead(
     links = corridor_steps(capture, walk)
     covers = np.zeros((len(links), len(capture)), dtype=bool)  # (E, N)
     by_start: dict[int, list[int]] = {}
-    for s, v in ahead_pairs(capture, walk, radius):
+    pairs = ahead_pairs(capture, walk, radius)
+    if prefetch is not None:
+        prefetch(pairs)
+    for s, v in pairs:
         if _candidate(estimate(s, v)):
             by_start.setdefault(s, []).append(v)
     for s, cand in by_start.items():

@@ -292,6 +292,7 @@ def stored_view_layout(
     n_views: int,
     rng: np.random.Generator,
     estimate: Callable[[int, int], PoseDiff] | None = None,
+    prefetch: Callable[[list[tuple[int, int]]], object] | None = None,
 ) -> np.ndarray:
     """Where a person walking the robot around stores ``n_views`` views: in every open
     doorway and at every corridor junction first (the places where the way branches; as many
@@ -308,6 +309,8 @@ def stored_view_layout(
         rng: draws the first view when the map has neither doorway nor junction.
         estimate: ``estimate(s, v)``, the pose difference of the panorama at capture pose
             ``v`` seen from capture pose ``s``; None: no views ahead.
+        prefetch: given the pairs the views ahead will read, before they read them
+            (:func:`core.views.ahead.views_ahead`); only after ``n_views`` was checked.
 
     Returns:
         (n_views,) int64 capture indices, in the order chosen.
@@ -324,7 +327,7 @@ def stored_view_layout(
     distances = travel_distances(xy, capture.neighbors)
     if estimate is not None:
         include += views_ahead(capture, corridor_walk(world, capture), estimate, include,
-                               distances)  # fmt: skip
+                               distances, prefetch=prefetch)  # fmt: skip
     include = include[: max(n_views, 0)]
     weights = np.where([r in corridors for r in capture.rooms], CORRIDOR_WEIGHT, 1.0)
     return choose_stored_views(

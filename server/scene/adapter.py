@@ -37,7 +37,7 @@ from server.scene.robot import RobotView
 from server.scene.teach import Teaching, TeachPanel
 from server.scene.training import JobStatus, Promote, StartJob, TrainingPanel
 from server.scene.world import add_world
-from server.settings import MAX_SCENE_FPS
+from server.settings import MAX_SCENE_FPS, valid_scene_fps
 
 log = logging.getLogger(__name__)
 
@@ -111,7 +111,7 @@ class SceneAdapter:
         self._requested_port = port
         self._save_grid = save_grid
         self._get_counts = get_counts
-        if not 0.0 < max_fps <= MAX_SCENE_FPS:
+        if not valid_scene_fps(max_fps):
             raise ValueError(f"max_fps must be in (0, {MAX_SCENE_FPS:g}], got {max_fps}")
         self._min_interval = 1.0 / max_fps
         self.server: viser.ViserServer | None = None
