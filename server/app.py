@@ -129,7 +129,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
     app.state.engine, app.state.sessions, app.state.map_id = engine, sessions, map_id
     app.state.save_grid = partial(save_grid, sessions, map_id)
     live = app.state.live = LiveSession(world, seed=settings.seed, rate_hz=settings.rate_hz)
-    # Teaching: the view database is built lazily, on first use (15-40 s for a new database,
+    # Teaching: the view database is built lazily, on first use (about 10 s for a new database,
     # most of it the layout's views ahead; afterwards read back from the database). The scene
     # builds it beside the app's startup (SceneAdapter._start_teach).
     app.state.teaching = TeachingService(sessions, map_id, world, live)
@@ -151,7 +151,7 @@ async def lifespan(app: FastAPI) -> AsyncIterator[None]:
                                 **services.scene_kwargs())  # fmt: skip
             scene.start()
             app.state.scene = scene
-        log.info("pavlov is up: map %r (id %d), database %s", world.name, map_id,
+        log.info("up: map %r (id %d), database %s", world.name, map_id,
                  redacted(engine.url))  # fmt: skip
         yield
     finally:

@@ -181,6 +181,24 @@ def _checked_engine(url: str | None) -> Engine:
 # ---------------------------------------------------------------- serve / db
 
 
+def _log_to_stderr() -> None:
+    """Show the app's own progress (``server.*`` loggers, INFO and up) on stderr as
+    ``pavlov: ...`` lines: the view database's first build, jobs, the live session's
+    errors. uvicorn configures only its own loggers, and Python's last-resort handler shows
+    warnings alone, so without this a first start is silent for its 10 s of layout."""
+    import logging
+
+    logger = logging.getLogger("server")
+    if any(getattr(h, "_pavlov", False) for h in logger.handlers):
+        return
+    handler = logging.StreamHandler(sys.stderr)
+    handler.setFormatter(logging.Formatter("pavlov: %(message)s"))
+    handler._pavlov = True  # type: ignore[attr-defined]  # added once per process
+    logger.addHandler(handler)
+    logger.setLevel(logging.INFO)
+    logger.propagate = False
+
+
 def _serve(args: argparse.Namespace) -> int:
     import uvicorn
 
@@ -192,6 +210,7 @@ def _serve(args: argparse.Namespace) -> int:
     settings = Settings(host=args.host, port=args.port, db_url=args.db, map_path=args.map,
                         seed=args.seed, rate_hz=args.rate, scene_fps=args.scene_fps,
                         viser=not args.no_viser)  # fmt: skip
+    _log_to_stderr()
     app = create_app(settings)
     print(f"pavlov: serving on http://{args.host}:{args.port}/", file=sys.stderr)
     uvicorn.run(app, host=args.host, port=args.port, timeout_graceful_shutdown=3)

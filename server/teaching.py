@@ -4,7 +4,7 @@ The robot keeps a database of panoramic views of the live map, taken at poses it
 know (:class:`ViewDatabase`, built once and stored, so that a restarted server reuses it).
 The views are laid out as in the teaching experiment, doorways, corridor junctions and the
 views ahead along the corridors first (:func:`load_or_build_views`; the views ahead cost
-15-40 s of pose differences when a database is first built).
+about 10 s of pose differences when a database is first built: 8.4 s here).
 A :class:`~server.teach_controller.TeachController` drives the live robot: at every
 decision it finds the feasible stored views of the live panorama (the *active fields* of the
 state) and chooses a target among them by epsilon-rejection with the task's values
@@ -98,7 +98,7 @@ class TeachConfig:
     views_seed: int = 1  # draws the first stored view when the map has no doorway or junction
     # store the views ahead along the corridors (core.views.ahead), as the teaching experiment
     # does: there, on the built-in map, they let some sequence of feasible targets reach the
-    # rooms from 0.82-0.92 of the poses instead of 0.28-0.41; they cost 15-40 s of pose
+    # rooms from 0.82-0.92 of the poses instead of 0.28-0.41; they cost about 10 s of pose
     # differences when a database is first built
     views_ahead: bool = True
     init_seed: int = 0  # a task's first values: U(-1e-7, 1e-7) from [init_seed, task id]
@@ -188,7 +188,7 @@ def load_or_build_views(
     the stored views are those of :func:`core.views.capture.stored_view_layout` (doorways
     and corridor junctions, with ``config.views_ahead`` the views ahead along the corridors
     (:mod:`core.views.ahead`), the rest spread by travel distance; fixed seeds), as in the
-    teaching experiment. The views ahead take 15-40 s of pose differences on the
+    teaching experiment. The views ahead take about 10 s of pose differences on the
     built-in map, paid once per database (a restart reads the stored views back) and once
     per process (:func:`view_layout` keeps the layout in memory).
     """
@@ -246,8 +246,9 @@ def view_layout(world: World, capture: CaptureSet, config: TeachConfig) -> np.nd
            version)  # fmt: skip
     chosen = _LAYOUTS.get(key)
     if chosen is None:
-        log.info("laying out %d stored views of map %r (views ahead: %s; 15-40 s with them)",
-                 n_views, world.name, config.views_ahead)  # fmt: skip
+        log.info("laying out %d stored views of map %r (views ahead: %s; about 10 s with them "
+                 "on the built-in map, once per database)", n_views, world.name,
+                 config.views_ahead)  # fmt: skip
         start = time.perf_counter()
         estimate = CaptureEstimates(capture) if config.views_ahead else None
         layout = stored_view_layout(world, capture, n_views,

@@ -167,7 +167,7 @@ def test_no_command_prints_help_and_exits_2(capsys: pytest.CaptureFixture) -> No
 
 
 @pytest.mark.slow
-def test_serve_answers_and_stops_on_ctrl_c(tmp_path: Path) -> None:
+def test_serve_answers_logs_and_stops_on_ctrl_c(tmp_path: Path) -> None:
     port = free_port()
     url = f"sqlite:///{tmp_path / 'serve.sqlite'}"
     process = subprocess.Popen(
@@ -187,6 +187,9 @@ def test_serve_answers_and_stops_on_ctrl_c(tmp_path: Path) -> None:
         assert health is not None and health["status"] == "ok" and health["sim_running"]
         process.send_signal(signal.SIGINT)
         assert process.wait(timeout=10) == 0
+        output = process.stdout.read()
+        # the app's own progress reaches the terminal, not only uvicorn's lines
+        assert f"pavlov: up: map 'office' (id 1), database {url}" in output
     finally:
         if process.poll() is None:
             process.kill()

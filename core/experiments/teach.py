@@ -76,7 +76,7 @@ def experiment_layout(
 
     With ``doorway_views``, :func:`~core.views.capture.stored_view_layout` (doorways and
     corridor junctions first; with ``estimate``, the views ahead along the corridors,
-    :mod:`core.views.ahead`, 15-40 s of pose differences on the built-in map; the rest
+    :mod:`core.views.ahead`, about 10 s of pose differences on the built-in map; the rest
     spread by travel distance, corridors denser); without, farthest-point sampling over
     straight-line distance from a first view drawn from ``[seed, 1]``. ``prefetch`` is given
     the views ahead's pairs before they are read (see ``stored_view_layout``).
@@ -295,7 +295,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         default=True,
         help="with --doorway-views, also store the views ahead that let the robot go both "
         "ways along every corridor, found by the panoramas' pose differences "
-        "(core.views.ahead; 15-40 s)",
+        "(core.views.ahead; about 10 s)",
     )
     ap.add_argument(
         "--views",

@@ -197,7 +197,7 @@ class SceneAdapter:
                 with folder:
                     self.teach_waiting = server.gui.add_markdown(
                         "Preparing the view database: a new database captures the map and "
-                        "lays out its stored views first (15-40 s, once)."
+                        "lays out its stored views first (about 10 s, once)."
                     )
             threading.Thread(
                 target=self._start_teach, args=(server, folder), name="pavlov-teach-panel",
@@ -216,7 +216,7 @@ class SceneAdapter:
     def _start_teach(self, server: viser.ViserServer, folder: Any) -> None:
         """Build the Teach panel once the view database is ready, on its own thread.
 
-        A new database lays out its stored views first (15-40 s on the built-in map,
+        A new database lays out its stored views first (about 10 s on the built-in map,
         once per database: :func:`server.teaching.load_or_build_views`); meanwhile the rest
         of the scene and the API run, and the Teach ``folder`` that :meth:`start` made says
         what is being prepared (None when the views were ready). It is removed once the
