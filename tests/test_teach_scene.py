@@ -18,8 +18,17 @@ from sqlalchemy import Engine
 from core.world import load_world
 from server.live import LiveSession
 from server.scene import SceneAdapter
+from server.scene.belief import BAR_OFFSET_M, BAR_WIDTH_M
 from server.scene.navigate import NOT_OURS
-from server.scene.teach import GREY, NO_TASK, value_colors
+from server.scene.teach import (
+    GREY,
+    NO_TASK,
+    SQUARE_LIFT_M,
+    plate_extent,
+    square_positions,
+    square_size,
+    value_colors,
+)
 from server.teaching import EXTRAS_KEY, MODE, TeachingService
 from storage.db import make_engine, session_factory, transaction
 from storage.migrate import upgrade
@@ -67,6 +76,29 @@ def test_value_colours_are_grey_at_zero_and_green_or_red_at_the_extremes() -> No
     np.testing.assert_array_equal(colors[4], colors[0])
 
 
+@pytest.mark.parametrize("n_tasks", [1, 2, 3, 4, 7, 12])
+def test_a_views_plate_holds_its_squares_clear_of_the_belief_bars_and_the_next_view(
+    n_tasks: int,
+) -> None:
+    poses = np.array([[3.0, 4.0, 0.5], [4.0, 4.0, -1.0]])  # two views on neighbouring nodes
+    centres = square_positions(poses, n_tasks).reshape(2, n_tasks, 3)
+    side, pitch = square_size(n_tasks)
+    width, depth = plate_extent(n_tasks)
+    assert side > 0 and pitch >= side
+    # squares one pitch apart, centred over their view, inside its plate
+    np.testing.assert_allclose(np.diff(centres[0, :, 0]), pitch, atol=1e-6)
+    np.testing.assert_allclose(centres[:, :, 0].mean(axis=1), poses[:, 0], atol=1e-6)
+    assert np.allclose(centres[:, :, 1], poses[:, 1, None] + SQUARE_LIFT_M, atol=1e-6)
+    half_row = (centres[0, -1, 0] - centres[0, 0, 0] + side) / 2
+    assert half_row < width / 2 and side < depth
+    # north of the view's own bar, south of the bar of the node 1 m north
+    south, north = SQUARE_LIFT_M - depth / 2, SQUARE_LIFT_M + depth / 2
+    assert south > BAR_OFFSET_M + BAR_WIDTH_M / 2
+    assert north < 1.0 - (BAR_OFFSET_M + BAR_WIDTH_M / 2)
+    # and the plates of views 1 m apart do not touch
+    assert width < 1.0 - 0.1
+
+
 def test_create_a_task_and_reward_recolours_its_squares(scene: SceneAdapter) -> None:
     panel = scene.wait_teach()
     assert panel is not None and panel.squares is None
@@ -83,6 +115,9 @@ def test_create_a_task_and_reward_recolours_its_squares(scene: SceneAdapter) -> 
     n_views = len(panel.view_ids)
     colors = np.asarray(panel.squares.batched_colors).reshape(n_views, 2, 3)
     assert np.all(colors == GREY.astype(np.uint8))
+    plates = np.asarray(panel.plates.batched_positions)  # one dark plate per view
+    np.testing.assert_allclose(plates[:, :2], panel.poses[:, :2] + [0.0, SQUARE_LIFT_M],
+                               atol=1e-5)  # fmt: skip
 
     panel.teaching.controller = StubFields([4, 6], [6])
     panel.size.value = 3.0

@@ -1,10 +1,16 @@
 """The Teach folder and the view database drawn in the scene (the paper's Figure 4, live).
 
-- Every stored view is a small dark arrow at its pose (one batched mesh,
-  ``/world/views/markers``); above it sits one coloured square per task, left to right
-  in task order (``/world/views/values``, one batched mesh): grey near 0, greener the
-  higher the value, redder the lower (each task scaled by its largest ``|value|``, at
-  least :data:`COLOR_SCALE_MIN`).
+- Every stored view is a dark arrow at its pose (one batched mesh,
+  ``/world/views/markers``); north of it lies a dark plate (``/world/views/plates``) with
+  one coloured square per task, left to right in task order (``/world/views/values``, one
+  batched mesh): grey near 0, greener the higher the value, redder the lower (each task
+  scaled by its largest ``|value|``, at least :data:`COLOR_SCALE_MIN`). The plate sits
+  between the belief bars of the view's node and of the node 1 m north
+  (:mod:`server.scene.belief`), and its row of squares shrinks with more tasks so that it
+  stays :data:`ROW_MAX_M` wide, clear of the next view's plate 1 m away.
+- These meshes use viser's ``toon3`` material: under the ``standard`` one, a flat face
+  turned up to the light is drawn nearly white, and a grey or pale green square vanished
+  on the floor (seen in headless Chromium).
 - While the teaching controller drives, the feasible views of its last decision get a
   yellow disc (``/world/views/feasible``) and the chosen target a red ball
   (``/world/views/target``), from ``LiveState.extras["teach"]``.
@@ -42,11 +48,22 @@ MODE = "teach"
 EXTRAS_KEY = "teach"
 COLOR_SCALE_MIN = 1.0
 """Values within +-this are drawn on a scale of this (fresh values stay grey)."""
-SQUARE_M = 0.2
+SQUARE_M = 0.22
+"""Side of a task's square with up to :data:`ROW_MAX_M` / (SQUARE_M + SQUARE_GAP_M) tasks,
+metres; smaller with more."""
 SQUARE_GAP_M = 0.04
-SQUARE_LIFT_M = 0.32
-"""The row of squares sits this far north of the view's position, metres."""
-Z_MARKER, Z_SQUARE, Z_FEASIBLE = 0.03, 0.05, 0.02
+ROW_MAX_M = 0.8
+"""Widest row of squares, metres (views stand at least 1 m apart)."""
+PLATE_BORDER_M = 0.03
+"""Dark margin of the plate around the squares, metres."""
+SQUARE_LIFT_M = 0.5
+"""The plate's centre lies this far north of the view's position, metres: past the view
+node's belief bar (to 0.29 m) and short of the next node's (from 0.71 m)."""
+Z_MARKER, Z_PLATE, Z_SQUARE, Z_FEASIBLE = 0.03, 0.04, 0.05, 0.02
+MATERIAL = "toon3"
+MARKER_COLOR = (40, 40, 50)
+PLATE_COLOR = (30, 32, 38)
+MARKER_SCALE = 1.3
 GREY = np.array([205.0, 205.0, 205.0])
 GREEN = np.array([20.0, 150.0, 60.0])
 RED = np.array([200.0, 40.0, 40.0])
@@ -82,10 +99,19 @@ def value_colors(values: np.ndarray) -> np.ndarray:
     return np.round(rgb).astype(np.uint8)
 
 
+def square_size(n_tasks: int) -> tuple[float, float]:
+    """(side, pitch) of the squares in metres for ``n_tasks`` tasks: :data:`SQUARE_M` and
+    its gap while the row fits in :data:`ROW_MAX_M`, scaled down together beyond."""
+    pitch = SQUARE_M + SQUARE_GAP_M
+    row = max(n_tasks, 1) * pitch - SQUARE_GAP_M
+    shrink = min(1.0, ROW_MAX_M / row)
+    return SQUARE_M * shrink, pitch * shrink
+
+
 def square_positions(poses: np.ndarray, n_tasks: int) -> np.ndarray:
     """(V * T, 3) float32 centres of the squares, view-major (view v, task t at v*T + t)."""
     xy = np.asarray(poses, dtype=np.float64)[:, :2]
-    pitch = SQUARE_M + SQUARE_GAP_M
+    _, pitch = square_size(n_tasks)
     offsets = (np.arange(n_tasks) - (n_tasks - 1) / 2.0) * pitch
     out = np.zeros((len(xy), n_tasks, 3), dtype=np.float32)
     out[:, :, 0] = xy[:, 0, None] + offsets[None]
@@ -94,9 +120,17 @@ def square_positions(poses: np.ndarray, n_tasks: int) -> np.ndarray:
     return out.reshape(-1, 3)
 
 
-def _square_mesh() -> tuple[np.ndarray, np.ndarray]:
-    h = SQUARE_M / 2.0
-    vertices = np.array([[-h, -h, 0], [h, -h, 0], [h, h, 0], [-h, h, 0]], dtype=np.float32)
+def plate_extent(n_tasks: int) -> tuple[float, float]:
+    """(width, depth) of a view's plate in metres: its row of squares and a border."""
+    side, pitch = square_size(n_tasks)
+    row = (max(n_tasks, 1) - 1) * pitch + side
+    return row + 2 * PLATE_BORDER_M, side + 2 * PLATE_BORDER_M
+
+
+def _rectangle(width: float, depth: float) -> tuple[np.ndarray, np.ndarray]:
+    """A flat (width, depth) rectangle centred on the origin: (4, 3) vertices, (2, 3) faces."""
+    w, d = width / 2.0, depth / 2.0
+    vertices = np.array([[-w, -d, 0], [w, -d, 0], [w, d, 0], [-w, d, 0]], dtype=np.float32)
     return vertices, np.array([[0, 1, 2], [0, 2, 3]], dtype=np.uint32)
 
 
@@ -120,6 +154,7 @@ class TeachPanel:
         self._task_names: list[str] = []
         self._shown_key: tuple[Any, ...] | None = None
         self.squares: Any = None
+        self.plates: Any = None
         self.last_reward_to_scene_ms: float | None = None
         self._recoloured_at = 0.0
         self._draw_views()
@@ -135,9 +170,9 @@ class TeachPanel:
         vertices, faces = _arrow_mesh()
         positions = np.column_stack([self.poses[:, :2], np.full(n, Z_MARKER)]).astype(np.float32)
         self.markers = scene.add_batched_meshes_simple(
-            "/world/views/markers", vertices, faces,
+            "/world/views/markers", vertices * MARKER_SCALE, faces,
             batched_wxyzs=yaw_wxyz_batch(self.poses[:, 2]), batched_positions=positions,
-            batched_colors=(60, 60, 70), side="double", cast_shadow=False,
+            batched_colors=MARKER_COLOR, material=MATERIAL, side="double", cast_shadow=False,
             receive_shadow=False,
         )  # fmt: skip
         first = np.array([[self.poses[0, 0], self.poses[0, 1], Z_FEASIBLE]] if n else [[0, 0, 0]])
@@ -273,17 +308,27 @@ class TeachPanel:
 
     def _relayout(self, names: list[str], colors: np.ndarray | None) -> None:
         self._task_names = names
-        if self.squares is not None:
-            self.squares.remove()
-            self.squares = None
+        for handle in (self.squares, self.plates):
+            if handle is not None:
+                handle.remove()
+        self.squares = self.plates = None
         if colors is not None:
-            vertices, faces = _square_mesh()
+            scene, n = self.server.scene, len(self.view_ids)
+            flat = dict(material=MATERIAL, side="double", cast_shadow=False,
+                        receive_shadow=False)  # fmt: skip
+            plates = np.column_stack([self.poses[:, 0], self.poses[:, 1] + SQUARE_LIFT_M,
+                                      np.full(n, Z_PLATE)]).astype(np.float32)  # fmt: skip
+            self.plates = scene.add_batched_meshes_simple(
+                "/world/views/plates", *_rectangle(*plate_extent(len(names))),
+                batched_wxyzs=_identity(n), batched_positions=plates,
+                batched_colors=PLATE_COLOR, **flat,
+            )  # fmt: skip
+            side, _ = square_size(len(names))
             positions = square_positions(self.poses, len(names))
-            self.squares = self.server.scene.add_batched_meshes_simple(
-                "/world/views/values", vertices, faces,
-                batched_wxyzs=np.tile(np.array([1, 0, 0, 0], np.float32), (len(positions), 1)),
-                batched_positions=positions, batched_colors=colors, side="double",
-                cast_shadow=False, receive_shadow=False,
+            self.squares = scene.add_batched_meshes_simple(
+                "/world/views/values", *_rectangle(side, side),
+                batched_wxyzs=_identity(len(positions)), batched_positions=positions,
+                batched_colors=colors, **flat,
             )  # fmt: skip
         selected = self.selected_task()
         self.task.options = tuple(names) if names else (NO_TASK,)
@@ -315,6 +360,11 @@ class TeachPanel:
         if k is not None:
             self.target.position = (float(self.poses[k, 0]), float(self.poses[k, 1]), 0.35)
         self.target.visible = k is not None
+
+
+def _identity(n: int) -> np.ndarray:
+    """(n, 4) float32 identity quaternions (wxyz)."""
+    return np.tile(np.array([1, 0, 0, 0], np.float32), (n, 1))
 
 
 def _message(exc: BaseException) -> str:
