@@ -183,5 +183,8 @@ def _add_doors(server: viser.ViserServer, world: World) -> viser.BatchedMeshHand
         batched_scales=np.asarray(scales, dtype=np.float32),
         batched_colors=np.asarray(colours, dtype=np.uint8),
         lod="off",
+        # a flat face turned up to the light is drawn nearly white under "standard": the
+        # strips' red and green would fade into the floor (as the Teach squares did)
+        material="toon3",
         cast_shadow=False,
     )
