@@ -2,11 +2,14 @@
 Teach folder, click Reward, and see the value change through ``GET /api/views``.
 
 Uses Debian's ``/usr/bin/chromium`` through Playwright (never ``playwright install``).
+With ``PAVLOV_UPDATE_SCREENSHOT=1`` it also writes ``docs/teach.png`` (the README's picture
+of the Teach folder and the views' squares).
 Skips without it, except on CI (``CI=true``), where a missing browser is a failure.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import time
 from collections.abc import Iterator
@@ -16,11 +19,19 @@ import httpx
 import pytest
 
 from server.inprocess import free_port, serve_in_thread
-from tests.test_browser import SCENE_FPS, _require_chromium, chromium_page, open_scene
+from tests.test_browser import (
+    SCENE_FPS,
+    _dismiss_software_rendering_notice,
+    _require_chromium,
+    _wait_for_scene,
+    chromium_page,
+    open_scene,
+)
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 TASK = "Room A"
+DOCS_SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "teach.png"
 
 
 @pytest.fixture
@@ -48,8 +59,9 @@ def test_reward_in_the_browser_changes_the_value(running_app, tmp_path: Path) ->
     pose = teaching.views().poses[0].copy()
     app.state.live.call(lambda s: setattr(s.sim, "true_pose", pose))
 
-    with chromium_page(tmp_path) as page:
-        scene, _ = open_scene(page, url, "Create")
+    update = os.environ.get("PAVLOV_UPDATE_SCREENSHOT") == "1"
+    with chromium_page(tmp_path, (1440, 900) if update else (960, 600)) as page:
+        scene, viser_frame = open_scene(page, url, "Create")
         create = scene.get_by_role("button", name="Create")
 
         # viser's text label points at another id than its input: find it by its row.
@@ -65,6 +77,14 @@ def test_reward_in_the_browser_changes_the_value(running_app, tmp_path: Path) ->
 
         scene.get_by_role("button", name="Reward").click()
         expect(scene.get_by_text("view(s) updated", exact=False)).to_be_visible(timeout=30_000)
+        if update:  # closer to the map's middle, where the squares can be seen
+            _dismiss_software_rendering_notice(scene)
+            box = page.locator("#viser").bounding_box()
+            page.mouse.move(box["x"] + box["width"] * 0.45, box["y"] + box["height"] * 0.6)
+            for _ in range(3):
+                page.mouse.wheel(0, -300)
+                _wait_for_scene(viser_frame, 60_000)
+            page.screenshot(path=str(DOCS_SCREENSHOT))
 
     after = _value_of_view_0(url)
     assert after == pytest.approx(0.1 * before + 0.9 * 1.0, abs=1e-6)  # terminal TD step, r=1
