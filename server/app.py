@@ -25,7 +25,7 @@ from core.labels import DIRECTIONS, FEATURES
 from core.world import World, load_world
 from server.jobs import JobRunner, restore_promoted_detectors
 from server.live import LiveSession, LiveState
-from server.routes import grids, health, jobs, models, navigation, robot
+from server.routes import grids, health, jobs, models, navigation, robot, world
 from server.routes import teach as teach_routes
 from server.scene_services import SceneServices
 from server.settings import Settings
@@ -45,7 +45,7 @@ from storage.repositories import LabelCounts, add_grid_example, count_labels, ge
 log = logging.getLogger(__name__)
 
 WEB_DIR = Path(__file__).resolve().parent.parent / "web"
-"""The static pages: ``/`` is ``web/index.html``."""
+"""The static pages: ``/`` is ``web/index.html``, ``/teach`` ``web/teach.html``."""
 
 
 def static_dir() -> Path:
@@ -181,12 +181,14 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(jobs.router)
     app.include_router(models.router)
     app.include_router(navigation.router)
+    app.include_router(world.router)
     for router in teach_routes.routers:
         app.include_router(router)
     if settings.viser:
         _, make_viser_router = _load_scene()
         app.include_router(make_viser_router(lambda: _scene_port(app)))
     app.add_api_route("/", _index, include_in_schema=False)
+    app.add_api_route("/teach", _teach_page, include_in_schema=False)
     app.mount("/static", StaticFiles(directory=static_dir(), check_dir=False), name="static")
     return app
 
@@ -198,11 +200,20 @@ def _scene_port(app: FastAPI) -> int | None:
 
 
 def _index() -> FileResponse:
-    """The one page: the viser scene beside a status bar."""
-    index = WEB_DIR / "index.html"
-    if not index.is_file():
-        raise HTTPException(status_code=404, detail=f"{index} is missing")
-    return FileResponse(index)
+    """The teacher's page: the viser scene beside a status bar."""
+    return _page("index.html")
+
+
+def _teach_page() -> FileResponse:
+    """The teaching dashboard: values on the floor plan, goal views, the signals given."""
+    return _page("teach.html")
+
+
+def _page(name: str) -> FileResponse:
+    page = WEB_DIR / name
+    if not page.is_file():
+        raise HTTPException(status_code=404, detail=f"{page} is missing")
+    return FileResponse(page)
 
 
 def _version() -> str:

@@ -58,6 +58,25 @@ def test_index_page_is_served(client: TestClient) -> None:
     assert response.headers["content-type"].startswith("text/html")
 
 
+def test_teaching_dashboard_and_its_assets_are_served(client: TestClient) -> None:
+    page = client.get("/teach")
+    assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
+    assert 'src="/static/teach.js"' in page.text and 'id="plan"' in page.text
+    script = client.get("/static/teach.js")
+    assert script.status_code == 200 and "/api/map" in script.text
+
+
+def test_map_is_the_live_maps_file(client: TestClient) -> None:
+    from core.world import load_world
+
+    world = load_world()
+    body = client.get("/api/map").json()
+    assert body["name"] == world.name == "office"
+    assert [w["id"] for w in body["walls"]] == [w.id for w in world.walls]
+    assert [d["id"] for d in body["doors"]] == [d.id for d in world.doors]
+    assert {r["name"] for r in body["rooms"]} >= {"A", "B", "Lab"}
+
+
 def test_unknown_route_is_json_404(client: TestClient) -> None:
     response = client.get("/api/nothing-here")
     assert response.status_code == 404

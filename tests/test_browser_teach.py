@@ -1,9 +1,10 @@
 """End to end in headless Chromium: open ``/``, wait for the scene, create a task in the
-Teach folder, click Reward, and see the value change through ``GET /api/views``.
+Teach folder, click Reward, and see the value change through ``GET /api/views``; and the
+teaching dashboard at ``/teach``.
 
 Uses Debian's ``/usr/bin/chromium`` through Playwright (never ``playwright install``).
-With ``PAVLOV_UPDATE_SCREENSHOT=1`` it also writes ``docs/teach.png`` (the README's picture
-of the Teach folder and the views' squares).
+With ``PAVLOV_UPDATE_SCREENSHOT=1`` it also writes ``docs/teach.png`` and
+``docs/dashboard.png`` (the README's pictures of the Teach folder and of the dashboard).
 Skips without it, except on CI (``CI=true``), where a missing browser is a failure.
 """
 
@@ -32,6 +33,7 @@ pytestmark = [pytest.mark.browser, pytest.mark.slow]
 
 TASK = "Room A"
 DOCS_SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "teach.png"
+DOCS_DASHBOARD = DOCS_SCREENSHOT.with_name("dashboard.png")
 
 
 @pytest.fixture
@@ -100,6 +102,66 @@ def _wait_until(condition, timeout_s: float = 30.0) -> None:
         time.sleep(0.05)
 
 
-def _value_of_view_0(url: str) -> float:
+def _value_of_view_0(url: str, task: str = TASK) -> float:
     body = httpx.get(f"{url}/api/views").json()
-    return float(body["items"][0]["values"][TASK])
+    return float(body["items"][0]["values"][task])
+
+
+def test_the_teaching_dashboard_teaches_with_keys_and_refuses_a_bad_size(
+    running_app, tmp_path: Path
+) -> None:
+    """``/teach``: the plan's squares, the signals table and the goal views follow the
+    values; a key press rewards; a size the API refuses shows its reason and stores nothing."""
+    from playwright.sync_api import expect
+
+    url, app = running_app
+    teaching = app.state.teaching
+    pose = teaching.views().poses[0].copy()  # test-only: stand the robot on stored view 0
+    app.state.live.call(lambda s: setattr(s.sim, "true_pose", pose))
+    assert httpx.post(f"{url}/api/tasks", json={"name": "Lab"}).status_code == 201
+    view_0 = int(teaching.views().ids[0])
+    before = _value_of_view_0(url, "Lab")
+
+    update = os.environ.get("PAVLOV_UPDATE_SCREENSHOT") == "1"
+    with chromium_page(tmp_path, (1440, 900) if update else (960, 600)) as page:
+        page.goto(f"{url}/teach")
+        expect(page.locator("body")).to_have_attribute("data-ready", "true", timeout=60_000)
+        expect(page.locator("#task")).to_have_value("Lab")
+        squares = page.locator("#plan-views rect")
+        expect(squares).to_have_count(len(teaching.views().ids))
+
+        page.locator("body").press("r")  # the reward key
+        expect(page.locator("#events tr")).to_have_count(1, timeout=30_000)
+        expect(page.locator("#message")).to_contain_text("Rewarded Lab by 1")
+        after = _value_of_view_0(url, "Lab")
+        assert after == pytest.approx(0.1 * before + 0.9 * 1.0, abs=1e-6)
+        square = page.locator(f'#plan-views rect[data-view="{view_0}"]')
+        expect(square).to_have_attribute("data-value", re.compile(r"^0\.9"), timeout=10_000)
+        red, green, _ = map(int, re.findall(r"\d+", square.get_attribute("fill")))
+        assert green > red  # drawn green: the task values it
+        goal = page.locator("#goals figure").first
+        expect(goal).to_contain_text("value 0.9", timeout=10_000)
+        width = goal.locator("img").evaluate("(img) => img.decode().then(() => img.naturalWidth)")
+        assert width == 720  # the stored panorama itself
+
+        page.fill("#size", "50")
+        page.click("#punish")
+        expect(page.locator("#message")).to_contain_text("less than or equal to 10")
+        assert [e["kind"] for e in _events(url, "Lab")] == ["reward"]  # nothing stored
+        assert _value_of_view_0(url, "Lab") == after
+
+        page.click("#undo")
+        expect(page.locator("#events tr")).to_have_count(2, timeout=30_000)
+        expect(page.locator("#events tr").first).to_contain_text("undo #")
+        if update:
+            page.fill("#size", "2")
+            page.locator("body").press("r")
+            expect(page.locator("#events tr")).to_have_count(3, timeout=30_000)
+            page.screenshot(path=str(DOCS_DASHBOARD))
+            return
+    assert [e["kind"] for e in _events(url, "Lab")] == ["reward", "undo"]
+    assert _value_of_view_0(url, "Lab") == pytest.approx(before, abs=1e-9)
+
+
+def _events(url: str, task: str) -> list[dict]:
+    return httpx.get(f"{url}/api/tasks/{task}/events").json()
