@@ -61,6 +61,7 @@ from storage.models import TeacherEvent
 from storage.repositories import (
     add_stored_views,
     add_teacher_event,
+    count_teacher_events,
     create_task,
     ensure_task_values,
     get_stored_view,
@@ -439,12 +440,18 @@ class TeachingService:
         self._notify()
         return event
 
-    def events(self, name: str) -> list[TeacherSignal]:
-        """The task's events, oldest first."""
+    def events(self, name: str, newest: int | None = None) -> list[TeacherSignal]:
+        """The task's events, oldest first; only the ``newest`` ones if given."""
         task = self.task(name)
         with transaction(self.sessions) as session:
-            return [_signal_of(r, task.name) for r in
-                    list_teacher_events(session=session, task_id=task.id)]  # fmt: skip
+            rows = list_teacher_events(session=session, task_id=task.id, newest=newest)
+            return [_signal_of(r, task.name) for r in rows]
+
+    def event_count(self, name: str) -> int:
+        """How many events the task has, undos included."""
+        task = self.task(name)
+        with transaction(self.sessions) as session:
+            return count_teacher_events(session=session, task_id=task.id)
 
     def active_fields(self) -> tuple[np.ndarray, np.ndarray, bool]:
         """``(s, s', terminal)``: the positions a signal updates, those it bootstraps from."""

@@ -153,6 +153,7 @@ def test_the_teaching_dashboard_teaches_with_keys_and_refuses_a_bad_size(
         page.click("#undo")
         expect(page.locator("#events tr")).to_have_count(2, timeout=30_000)
         expect(page.locator("#events tr").first).to_contain_text("undo #")
+        expect(page.locator("#signals-hint")).to_have_text("2 in all, newest first")
         if update:
             page.fill("#size", "2")
             page.locator("body").press("r")

@@ -225,6 +225,28 @@ def test_undo_restores_the_values_and_is_an_event(task_client: TestClient) -> No
     assert kinds == ["reward", "punish", "undo", "undo"]
 
 
+def test_events_limit_gives_the_newest_oldest_first_and_counts_them_all(
+    task_client: TestClient,
+) -> None:
+    teaching_of(task_client).controller = StubFields([1], [1])
+    for size in (1.0, 2.0, 3.0):
+        task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": size})
+    task_client.post(f"/api/teach/{URL_TASK}/undo")
+    every = events_of(task_client)
+    assert [e["kind"] for e in every] == ["reward", "reward", "reward", "undo"]
+
+    response = task_client.get(f"/api/tasks/{URL_TASK}/events", params={"limit": 2})
+    assert response.status_code == 200
+    assert response.json() == every[-2:]  # the newest two, oldest first
+    assert response.headers["x-total-count"] == "4"
+    assert task_client.get(f"/api/tasks/{URL_TASK}/events", params={"limit": 9}).json() == every
+
+    for bad in (0, -1, "two", 10_001):
+        refused = task_client.get(f"/api/tasks/{URL_TASK}/events", params={"limit": bad})
+        assert refused.status_code == 422
+        assert refused.json()["detail"].startswith("query.limit: ")
+
+
 def test_goal_views_are_the_highest_valued(task_client: TestClient) -> None:
     teaching_of(task_client).controller = StubFields([7], [], terminal=True)
     task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": 3.0})

@@ -117,10 +117,19 @@ def list_goal_views(
 
 
 @tasks_router.get("/{task}/events", response_model=list[TeacherEventOut])
-def list_events(task: TaskName, teaching: TeachingDep) -> list[TeacherEventOut]:
-    """The task's teacher events, oldest first."""
+def list_events(
+    task: TaskName,
+    teaching: TeachingDep,
+    response: Response,
+    limit: Annotated[
+        int | None, Query(ge=1, le=10_000, description="only the newest this many")
+    ] = None,
+) -> list[TeacherEventOut]:
+    """The task's teacher events, oldest first (the newest ``limit`` of them if given); the
+    ``X-Total-Count`` header says how many the task has in all."""
     info = _task_or_404(teaching, task)
-    return [_event_out(e) for e in teaching.events(info.name)]
+    response.headers["X-Total-Count"] = str(teaching.event_count(info.name))
+    return [_event_out(e) for e in teaching.events(info.name, limit)]
 
 
 # ---------------------------------------------------------------- teacher signals

@@ -12,7 +12,7 @@ import json
 from collections.abc import Sequence
 
 import numpy as np
-from sqlalchemy import select
+from sqlalchemy import func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -181,12 +181,23 @@ def add_teacher_event(
     return row
 
 
-def list_teacher_events(*, session: Session, task_id: int | None = None) -> list[TeacherEvent]:
-    """The teacher's events (of one task), oldest first."""
-    query = select(TeacherEvent).order_by(TeacherEvent.id)
+def list_teacher_events(
+    *, session: Session, task_id: int | None = None, newest: int | None = None
+) -> list[TeacherEvent]:
+    """The teacher's events (of one task), oldest first; only the ``newest`` ones if given."""
+    query = select(TeacherEvent)
     if task_id is not None:
         query = query.where(TeacherEvent.task_id == task_id)
-    return list(session.scalars(query).all())
+    if newest is None:
+        return list(session.scalars(query.order_by(TeacherEvent.id)).all())
+    rows = session.scalars(query.order_by(TeacherEvent.id.desc()).limit(newest)).all()
+    return list(reversed(rows))
+
+
+def count_teacher_events(*, session: Session, task_id: int) -> int:
+    """How many events the task has, undos included."""
+    query = select(func.count()).select_from(TeacherEvent).where(TeacherEvent.task_id == task_id)
+    return int(session.scalar(query) or 0)
 
 
 def last_undoable_event(*, session: Session, task_id: int) -> TeacherEvent | None:

@@ -6,6 +6,7 @@
 
 const POLL_MS = 1000;
 const VIEW_M = 0.6; // side of a view's square on the plan, metres
+const SHOWN_EVENTS = 50; // signals listed, the newest
 const SVG_NS = "http://www.w3.org/2000/svg";
 const GREY = [205, 205, 205];
 const GREEN = [20, 150, 60];
@@ -24,10 +25,14 @@ function svg(tag, attrs, parent) {
 }
 
 async function api(path, options) {
+  return (await apiWithHeaders(path, options)).body;
+}
+
+async function apiWithHeaders(path, options) {
   const response = await fetch(path, options);
   const body = await response.json().catch(() => null);
   if (!response.ok) throw new Error(errorText(response.status, body));
-  return body;
+  return { body, headers: response.headers };
 }
 
 function errorText(status, body) {
@@ -174,11 +179,13 @@ async function refreshEvents() {
     $("events").replaceChildren();
     return;
   }
-  const events = await api(`/api/tasks/${encodeURIComponent(state.task)}/events`);
-  const key = `${state.task}:${events.length}:${events.at(-1)?.id ?? ""}`;
+  const { body: events, headers } = await apiWithHeaders(
+    `/api/tasks/${encodeURIComponent(state.task)}/events?limit=${SHOWN_EVENTS}`);
+  const total = Number(headers.get("X-Total-Count") ?? events.length);
+  const key = `${state.task}:${total}:${events.at(-1)?.id ?? ""}`;
   if (key === state.eventsKey) return;
   state.eventsKey = key;
-  const rows = events.slice(-50).reverse().map((e) => {
+  const rows = events.slice().reverse().map((e) => {
     const tr = document.createElement("tr");
     tr.dataset.event = e.id;
     tr.className = e.kind;
@@ -195,7 +202,8 @@ async function refreshEvents() {
     return tr;
   });
   $("events").replaceChildren(...rows);
-  $("signals-hint").textContent = `${events.length} in all, newest first`;
+  $("signals-hint").textContent = total > events.length
+    ? `the newest ${events.length} of ${total}` : `${total} in all, newest first`;
   state.goalsKey = ""; // values changed: the goal views may have too
 }
 
