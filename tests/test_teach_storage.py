@@ -12,6 +12,7 @@ from storage.repositories import (
     DuplicateTask,
     add_stored_views,
     add_teacher_event,
+    count_teacher_events,
     create_task,
     ensure_task_values,
     get_or_create_map,
@@ -90,6 +91,12 @@ def test_the_last_undoable_event_skips_undone_ones(db_session: Session) -> None:
     assert [e.kind for e in events] == ["reward", "punish", "undo", "undo"]
     assert events[0].view_ids == view_ids[:1] and events[0].values_after == [0.9]
     assert events[0].created_at.tzinfo is not None
+    newest = list_teacher_events(session=db_session, task_id=task.id, newest=3)
+    assert [e.id for e in newest] == [e.id for e in events[1:]]  # the newest three, in order
+    assert count_teacher_events(session=db_session, task_id=task.id) == 4
+    other = create_task(session=db_session, name="Lab")
+    assert count_teacher_events(session=db_session, task_id=other.id) == 0
+    assert list_teacher_events(session=db_session, task_id=other.id, newest=2) == []
     with pytest.raises(ValueError, match="kind"):
         add("applause")
     with pytest.raises(IntegrityError), db_session.begin_nested():
