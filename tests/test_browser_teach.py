@@ -144,6 +144,11 @@ def test_the_teaching_dashboard_teaches_with_keys_and_refuses_a_bad_size(
         width = goal.locator("img").evaluate("(img) => img.decode().then(() => img.naturalWidth)")
         assert width == 720  # the stored panorama itself
 
+        square.click()  # the view's own panorama and values
+        expect(page.locator("#picked-card")).to_be_visible()
+        expect(page.locator("#picked-values")).to_contain_text("Lab 0.9")
+        assert page.locator("#picked-img").get_attribute("src") == f"/api/views/{view_0}.png"
+
         page.fill("#size", "50")
         page.click("#punish")
         expect(page.locator("#message")).to_contain_text("less than or equal to 10")

@@ -15,7 +15,8 @@ const COLOR_SCALE_MIN = 1.0; // values within +-1 are drawn on a scale of 1, as 
 
 const $ = (id) => document.getElementById(id);
 const two = (v) => (Math.abs(v) < 0.005 ? 0 : v).toFixed(2); // no "-0.00" for the 1e-7 starts
-const state = { task: null, tasks: [], views: null, eventsKey: "", goalsKey: "" };
+const state = { task: null, tasks: [], views: null, eventsKey: "", goalsKey: "", picked: null };
+const LOADING = "Loading the stored views (a new database lays them out first, about 10 s)…";
 
 function svg(tag, attrs, parent) {
   const el = document.createElementNS(SVG_NS, tag);
@@ -126,6 +127,10 @@ function drawViews(views) {
         rx: 0.08, "data-view": v.id, class: "view",
       }, group);
       svg("title", {}, rect);
+      rect.addEventListener("click", () => {
+        state.picked = v.id;
+        renderPicked();
+      });
     }
   }
   views.items.forEach((v, k) => {
@@ -153,6 +158,23 @@ function drawRobot(robot) {
   const deg = (-p.theta * 180) / Math.PI;
   el.setAttribute("transform", `translate(${p.x} ${-p.y}) rotate(${deg})`);
   el.setAttribute("visibility", "visible");
+}
+
+function renderPicked() {
+  const view = state.views?.items.find((v) => v.id === state.picked);
+  $("picked-card").hidden = !view;
+  if (!view) return;
+  $("picked-title").textContent = `${view.id}`;
+  const img = $("picked-img");
+  if (img.getAttribute("src") !== view.png) {
+    img.src = view.png;
+    img.alt = `panorama of stored view ${view.id}`;
+  }
+  const deg = ((view.pose.theta * 180) / Math.PI).toFixed(0);
+  const values = Object.entries(view.values).map(([task, v]) => `${task} ${v.toFixed(3)}`);
+  $("picked-values").textContent =
+    `at (${view.pose.x.toFixed(1)}, ${view.pose.y.toFixed(1)}) m, heading ${deg}° (hidden from the learner) · ` +
+    (values.length ? values.join(" · ") : "no task yet");
 }
 
 // ------------------------------------------------------------------ tasks, goals, signals
@@ -308,7 +330,9 @@ async function poll() {
     renderTasks(tasks);
     state.views = views;
     drawViews(views);
+    renderPicked();
     drawRobot(robot);
+    if ($("message").textContent === LOADING) say("");
     await refreshEvents();
     await refreshGoals();
     document.body.dataset.ready = "true";
@@ -326,6 +350,7 @@ async function main() {
   } catch (error) {
     say(`No floor plan: ${error.message}`, true);
   }
+  if (!$("message").textContent) say(LOADING);
   await poll();
   setInterval(poll, POLL_MS);
 }
