@@ -269,7 +269,10 @@ async function act(kind) {
     } else if (kind === "undo") {
       say(`Undid event #${result.reverts_event_id} (event #${result.id}).`);
     } else {
-      say(`${kind === "reward" ? "Rewarded" : "Punished"} ${state.task} by ${Math.abs(result.signal)}: ${result.view_ids.length} view(s) updated (event #${result.id}).`);
+      const n = result.view_ids.length;
+      say(`${kind === "reward" ? "Rewarded" : "Punished"} ${state.task} by ${Math.abs(result.signal)}: ` +
+        `${n} view(s) updated (event #${result.id}).` +
+        (n ? "" : " No view is feasible here: nothing learned."));
     }
   } catch (error) {
     say(error.message, true);
