@@ -25,7 +25,7 @@ from core.labels import DIRECTIONS, FEATURES
 from core.world import World, load_world
 from server.jobs import JobRunner, restore_promoted_detectors
 from server.live import LiveSession, LiveState
-from server.routes import grids, health, jobs, models, navigation, robot, world
+from server.routes import floorplan, grids, health, jobs, models, navigation, robot
 from server.routes import teach as teach_routes
 from server.scene_services import SceneServices
 from server.settings import Settings
@@ -181,7 +181,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
     app.include_router(jobs.router)
     app.include_router(models.router)
     app.include_router(navigation.router)
-    app.include_router(world.router)
+    app.include_router(floorplan.router)
     for router in teach_routes.routers:
         app.include_router(router)
     if settings.viser:

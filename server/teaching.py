@@ -4,7 +4,7 @@ The robot keeps a database of panoramic views of the live map, taken at poses it
 know (:class:`ViewDatabase`, built once and stored, so that a restarted server reuses it).
 The views are laid out as in the teaching experiment, doorways, corridor junctions and the
 views ahead along the corridors first (:func:`load_or_build_views`; the views ahead cost
-about 10 s of pose differences when a database is first built: 8.4 s here).
+about 10 s of pose differences when a database is first built: 8.4 s on a 2-core machine).
 A :class:`~server.teach_controller.TeachController` drives the live robot: at every
 decision it finds the feasible stored views of the live panorama (the *active fields* of the
 state) and chooses a target among them by epsilon-rejection with the task's values

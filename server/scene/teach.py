@@ -49,8 +49,8 @@ EXTRAS_KEY = "teach"
 COLOR_SCALE_MIN = 1.0
 """Values within +-this are drawn on a scale of this (fresh values stay grey)."""
 SQUARE_M = 0.22
-"""Side of a task's square with up to :data:`ROW_MAX_M` / (SQUARE_M + SQUARE_GAP_M) tasks,
-metres; smaller with more."""
+"""Side of a task's square, metres, while the row fits in :data:`ROW_MAX_M` (up to three
+tasks); smaller with more (:func:`square_size`)."""
 SQUARE_GAP_M = 0.04
 ROW_MAX_M = 0.8
 """Widest row of squares, metres (views stand at least 1 m apart)."""
