@@ -15,7 +15,10 @@ const COLOR_SCALE_MIN = 1.0; // values within +-1 are drawn on a scale of 1, as 
 
 const $ = (id) => document.getElementById(id);
 const two = (v) => (Math.abs(v) < 0.005 ? 0 : v).toFixed(2); // no "-0.00" for the 1e-7 starts
-const state = { task: null, tasks: [], views: null, eventsKey: "", goalsKey: "", picked: null };
+const state = {
+  task: null, tasks: [], views: null, eventsKey: "", goalsKey: "", picked: null,
+  waiting: false, // the message says we wait for the server: clear it once it answers
+};
 const LOADING = "Loading the stored views (a new database lays them out first, about 10 s)…";
 
 function svg(tag, attrs, parent) {
@@ -106,10 +109,23 @@ function drawMap(doc) {
       class: d.open === false ? "closed" : "open",
     }, doors);
   }
+}
+
+function addLayers() {
+  // The views and the robot, above the map (drawn first, if there is one).
+  const plan = $("plan");
   svg("g", { id: "plan-views" }, plan);
   const robot = svg("g", { id: "plan-robot", visibility: "hidden" }, plan);
   svg("circle", { r: 0.3, cx: 0, cy: 0 }, robot);
   svg("line", { x1: 0, y1: 0, x2: 0.5, y2: 0 }, robot);
+}
+
+function fitToViews(items) {
+  // Without a map the plan is framed by the views themselves.
+  if ($("plan").hasAttribute("viewBox") || !items.length) return;
+  const xs = items.map((v) => v.pose.x), ys = items.map((v) => v.pose.y);
+  const [x0, x1, y0, y1] = [Math.min(...xs), Math.max(...xs), Math.min(...ys), Math.max(...ys)];
+  $("plan").setAttribute("viewBox", `${x0 - 2} ${-(y1 + 2)} ${x1 - x0 + 4} ${y1 - y0 + 4}`);
 }
 
 function drawViews(views) {
@@ -120,6 +136,7 @@ function drawViews(views) {
   const scale = Math.max(COLOR_SCALE_MIN, ...finite.map(Math.abs));
   const feasible = new Set(views.feasible);
   if (group.childElementCount !== views.items.length) {
+    fitToViews(views.items);
     group.replaceChildren();
     for (const v of views.items) {
       const rect = svg("rect", {
@@ -335,12 +352,14 @@ async function poll() {
     drawViews(views);
     renderPicked();
     drawRobot(robot);
-    if ($("message").textContent === LOADING) say("");
+    if (state.waiting) say(""); // the first load, or the server is back
+    state.waiting = false;
     await refreshEvents();
     await refreshGoals();
     document.body.dataset.ready = "true";
   } catch (error) {
     say(`Cannot reach the server: ${error.message}`, true);
+    state.waiting = true;
   } finally {
     polling = false;
   }
@@ -353,7 +372,11 @@ async function main() {
   } catch (error) {
     say(`No floor plan: ${error.message}`, true);
   }
-  if (!$("message").textContent) say(LOADING);
+  addLayers();
+  if (!$("message").textContent) {
+    say(LOADING);
+    state.waiting = true;
+  }
   await poll();
   setInterval(poll, POLL_MS);
 }
