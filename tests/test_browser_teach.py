@@ -86,6 +86,9 @@ def test_reward_in_the_browser_changes_the_value(running_app, tmp_path: Path) ->
             for _ in range(3):
                 page.mouse.wheel(0, -300)
                 _wait_for_scene(viser_frame, 60_000)
+            goal = scene.get_by_text(f"What {TASK} looks like", exact=False)
+            goal.scroll_into_view_if_needed()
+            _wait_for_scene(viser_frame, 60_000)
             page.screenshot(path=str(DOCS_SCREENSHOT))
 
     after = _value_of_view_0(url)

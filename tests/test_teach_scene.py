@@ -130,10 +130,23 @@ def test_create_a_task_and_reward_recolours_its_squares(scene: SceneAdapter) -> 
         np.testing.assert_array_equal(colors[k, 1], GREY.astype(np.uint8))  # Lab: untouched
     assert np.all(colors[[0, 1, 2, 3, 5], 0] == GREY.astype(np.uint8))
 
+    # the goal view: Room A's best-valued view, its own panorama
+    values = panel.teaching.all_values()["Room A"]
+    best = int(np.argmax(values))
+    assert best in (4, 6) and panel.goal.visible and panel.goal_caption.visible
+    view_id = int(panel.view_ids[best])
+    np.testing.assert_array_equal(panel.goal.image[..., 0], panel.teaching.panorama(view_id))
+    assert f"view {view_id}" in panel.goal_caption.content
+    panel.task.value = "Lab"  # nothing taught there: no goal yet
+    assert not panel.goal.visible
+    panel.task.value = "Room A"
+    assert panel.goal.visible
+
     press(panel.undo)
     assert "Undid event" in panel.status.content
     colors = np.asarray(panel.squares.batched_colors).reshape(n_views, 2, 3)
     assert np.all(colors == GREY.astype(np.uint8))
+    assert not panel.goal.visible  # undone: no view is valued any more
     press(panel.undo)
     assert "Nothing undone" in panel.status.content
 

@@ -15,7 +15,9 @@
   yellow disc (``/world/views/feasible``) and the chosen target a red ball
   (``/world/views/target``), from ``LiveState.extras["teach"]``.
 - The Teach folder: pick or create a task, Start / Stop, Reward and Punish with a size
-  slider, Undo last, and a status line.
+  slider, Undo last, a status line, and the *goal view*: the panorama of the view the
+  selected task values most (once some value is above :data:`GOAL_MIN_VALUE`), what the
+  task's goal looks like.
 
 The app hands in a ``teaching`` object (:class:`Teaching`, in practice
 :class:`server.teaching.TeachingService`). Its methods run on viser's callback threads:
@@ -64,6 +66,9 @@ MATERIAL = "toon3"
 MARKER_COLOR = (40, 40, 50)
 PLATE_COLOR = (30, 32, 38)
 MARKER_SCALE = 1.3
+GOAL_MIN_VALUE = 1e-6
+"""The goal view is shown once the task values some view above this (values start within
++-1e-7): before that, or with every value punished below it, no view is the goal."""
 GREY = np.array([205.0, 205.0, 205.0])
 GREEN = np.array([20.0, 150.0, 60.0])
 RED = np.array([200.0, 40.0, 40.0])
@@ -86,6 +91,7 @@ class Teaching(Protocol):
     def reward(self, name: str, size: float) -> Any: ...
     def punish(self, name: str, size: float) -> Any: ...
     def undo(self, name: str) -> Any: ...
+    def panorama(self, view_id: int) -> np.ndarray | None: ...
     def add_listener(self, listener: Callable[[], None]) -> None: ...
 
 
@@ -199,6 +205,11 @@ class TeachPanel:
             self.punish = gui.add_button("Punish", color="red", icon=viser.Icon.THUMB_DOWN)
             self.undo = gui.add_button("Undo last", icon=viser.Icon.ARROW_BACK_UP)
             self.status = gui.add_markdown("*Create or pick a task, then Start.*")
+            self.goal_caption = gui.add_markdown("", visible=False)
+            self.goal = gui.add_image(np.zeros((12, 72, 3), np.uint8), label="Goal view",
+                                      format="png", visible=False)  # fmt: skip
+        self._goal_shown: tuple[str, int] | None = None
+        self.task.on_update(lambda _: self.refresh_goal(self.teaching.all_values()))
         self.create.on_click(lambda _: self.create_task())
         self.start.on_click(lambda _: self.start_teaching())
         self.stop.on_click(lambda _: self.stop_teaching())
@@ -305,6 +316,35 @@ class TeachPanel:
                 elif colors is not None and self.squares is not None:
                     self.squares.batched_colors = colors
             self._recoloured_at = time.perf_counter()
+            self.refresh_goal(values)
+
+    def refresh_goal(self, values: Mapping[str, np.ndarray]) -> None:
+        """Show the selected task's best-valued view (read from the database only when it
+        changes), or hide it while no view is valued above :data:`GOAL_MIN_VALUE`."""
+        name = self.selected_task()
+        task_values = values.get(name) if name is not None else None
+        if task_values is None or len(task_values) == 0:
+            best = None
+        else:
+            k = int(np.argmax(task_values))
+            best = k if float(task_values[k]) > GOAL_MIN_VALUE else None
+        with self._lock:
+            if best is None:
+                self._goal_shown = None
+                self.goal.visible = self.goal_caption.visible = False
+                return
+            view_id = int(self.view_ids[best])
+            if self._goal_shown != (name, view_id):
+                panorama = self.teaching.panorama(view_id)
+                if panorama is None:
+                    return
+                self.goal.image = np.repeat(np.asarray(panorama, np.uint8)[..., None], 3, axis=2)
+                self._goal_shown = (name, view_id)
+            self.goal_caption.content = (
+                f"**What {name} looks like**: view {view_id}, its best value "
+                f"({float(task_values[best]):.3f})."
+            )
+            self.goal.visible = self.goal_caption.visible = True
 
     def _relayout(self, names: list[str], colors: np.ndarray | None) -> None:
         self._task_names = names
