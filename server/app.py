@@ -45,7 +45,8 @@ from storage.repositories import LabelCounts, add_grid_example, count_labels, ge
 log = logging.getLogger(__name__)
 
 WEB_DIR = Path(__file__).resolve().parent.parent / "web"
-"""The static pages: ``/`` is ``web/index.html``, ``/teach`` ``web/teach.html``."""
+"""The static pages: ``/`` is ``web/index.html``, ``/teach`` ``web/teach.html``,
+``/training`` ``web/training.html``."""
 
 
 def static_dir() -> Path:
@@ -189,6 +190,7 @@ def create_app(settings: Settings | None = None) -> FastAPI:
         app.include_router(make_viser_router(lambda: _scene_port(app)))
     app.add_api_route("/", _index, include_in_schema=False)
     app.add_api_route("/teach", _teach_page, include_in_schema=False)
+    app.add_api_route("/training", _training_page, include_in_schema=False)
     app.mount("/static", StaticFiles(directory=static_dir(), check_dir=False), name="static")
     return app
 
@@ -207,6 +209,11 @@ def _index() -> FileResponse:
 def _teach_page() -> FileResponse:
     """The teaching dashboard: values on the floor plan, goal views, the signals given."""
     return _page("teach.html")
+
+
+def _training_page() -> FileResponse:
+    """The training dashboard: every run, its curves, its model's confusion, promote."""
+    return _page("training.html")
 
 
 def _page(name: str) -> FileResponse:

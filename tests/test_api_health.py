@@ -58,12 +58,15 @@ def test_index_page_is_served(client: TestClient) -> None:
     assert response.headers["content-type"].startswith("text/html")
 
 
-def test_teaching_dashboard_and_its_assets_are_served(client: TestClient) -> None:
+def test_the_dashboards_and_their_assets_are_served(client: TestClient) -> None:
     page = client.get("/teach")
     assert page.status_code == 200 and page.headers["content-type"].startswith("text/html")
     assert 'src="/static/teach.js"' in page.text and 'id="plan"' in page.text
     script = client.get("/static/teach.js")
     assert script.status_code == 200 and "/api/map" in script.text
+    page = client.get("/training")
+    assert page.status_code == 200 and 'src="/static/training.js"' in page.text
+    assert "/api/jobs" in client.get("/static/training.js").text
 
 
 def test_map_is_the_live_maps_file(client: TestClient) -> None:

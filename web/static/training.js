@@ -1,0 +1,237 @@
+// The training dashboard: every detector-training run, newest first; the chosen run's
+// accuracy and loss by epoch (followed live while it runs), its model's validation
+// confusion matrix, Cancel and Promote. Starts runs with POST /api/jobs; polls
+// GET /api/jobs, GET /api/jobs/{id} and GET /api/models.
+"use strict";
+
+const POLL_MS = 1000;
+const SVG_NS = "http://www.w3.org/2000/svg";
+const FINISHED = new Set(["completed", "failed", "cancelled"]);
+
+const $ = (id) => document.getElementById(id);
+const state = { runs: [], models: [], picked: null, detail: null, detailKey: "" };
+
+function svg(tag, attrs, parent) {
+  const el = document.createElementNS(SVG_NS, tag);
+  for (const [k, v] of Object.entries(attrs)) el.setAttribute(k, String(v));
+  if (parent) parent.appendChild(el);
+  return el;
+}
+
+async function api(path, options) {
+  const response = await fetch(path, options);
+  const body = await response.json().catch(() => null);
+  if (!response.ok) throw new Error(`${response.status}: ${body?.detail ?? "request failed"}`);
+  return body;
+}
+
+function post(path, body) {
+  return api(path, {
+    method: "POST",
+    headers: { "Content-Type": "application/json" },
+    body: JSON.stringify(body ?? {}),
+  });
+}
+
+function say(text, bad) {
+  $("message").textContent = text;
+  $("message").className = bad ? "message bad" : "message";
+}
+
+const pct = (v) => (Number.isFinite(v) ? `${(100 * v).toFixed(1)}%` : "–");
+
+// ------------------------------------------------------------------ the runs
+
+function modelOf(run) {
+  return state.models.find((m) => m.run_id === run.id) ?? null;
+}
+
+function renderRuns(page) {
+  state.runs = page.items;
+  const rows = page.items.map((run) => {
+    const tr = document.createElement("tr");
+    tr.dataset.run = run.id;
+    tr.className = `run ${run.status}${run.id === state.picked ? " picked" : ""}`;
+    const model = modelOf(run);
+    const modelText = model ? `#${model.id}${model.live ? " (live)" : model.promoted ? " (promoted)" : ""}` : "–";
+    for (const text of [run.id, run.kind, run.status, run.n_examples, run.epochs_run,
+      pct(run.best_val_accuracy), modelText]) {
+      const td = document.createElement("td");
+      td.textContent = String(text);
+      tr.appendChild(td);
+    }
+    tr.addEventListener("click", () => pick(run.id));
+    return tr;
+  });
+  $("runs").replaceChildren(...rows);
+  $("runs-hint").textContent = page.total > page.items.length
+    ? `the newest ${page.items.length} of ${page.total}; click one` : `${page.total} in all; click one`;
+  if (state.picked === null && page.items.length) pick(page.items[0].id);
+}
+
+function pick(id) {
+  state.picked = id;
+  state.detailKey = "";
+  for (const tr of $("runs").children) tr.classList.toggle("picked", Number(tr.dataset.run) === id);
+  refreshDetail();
+}
+
+// ------------------------------------------------------------------ the chosen run
+
+async function refreshDetail() {
+  const summary = state.runs.find((r) => r.id === state.picked);
+  if (!summary) return;
+  const key = `${summary.id}:${summary.status}:${summary.epochs_run}:${summary.model_id}`;
+  if (key === state.detailKey && FINISHED.has(summary.status)) return renderModel(summary);
+  const run = await api(`/api/jobs/${summary.id}`);
+  state.detailKey = key;
+  state.detail = run;
+  $("run-card").hidden = false;
+  $("run-title").textContent = `#${run.id} · ${run.kind}`;
+  const why = run.error ?? (run.stop_reason !== run.status ? run.stop_reason : null);
+  $("run-status").textContent = `${run.status}${why ? ` (${why})` : ""} · ${run.epochs_run} epoch(s)`;
+  const c = run.config ?? {};
+  $("run-config").textContent = ["model", "optimizer", "lr", "hidden", "epochs", "patience", "seed"]
+    .filter((k) => c[k] !== undefined && c[k] !== null)
+    .map((k) => `${k} ${c[k]}`).join(" · ") + ` · ${run.n_examples} examples`;
+  $("cancel").disabled = FINISHED.has(run.status);
+  drawCurves(run.epochs);
+  renderModel(run);
+}
+
+function line(chart, points, cls) {
+  if (points.length) svg("polyline", { points: points.join(" "), class: cls }, chart);
+}
+
+function drawCurves(epochs) {
+  const n = Math.max(epochs.length - 1, 1);
+  const x = (i) => (100 * i) / n;
+  const acc = $("accuracy");
+  acc.replaceChildren();
+  for (const g of [0.25, 0.5, 0.75]) svg("line", { x1: 0, x2: 100, y1: 50 * (1 - g), y2: 50 * (1 - g), class: "grid" }, acc);
+  const ya = (v) => 50 * (1 - v);
+  line(acc, epochs.map((e, i) => `${x(i)},${ya(e.train_accuracy)}`), "train");
+  line(acc, epochs.filter((e) => e.val_accuracy !== null)
+    .map((e) => `${x(epochs.indexOf(e))},${ya(e.val_accuracy)}`), "val");
+  const loss = $("loss");
+  loss.replaceChildren();
+  const values = epochs.flatMap((e) => [e.train_loss, e.val_loss]).filter(Number.isFinite);
+  const top = Math.max(...values, 1e-9);
+  const yl = (v) => 50 * (1 - v / top);
+  line(loss, epochs.map((e, i) => `${x(i)},${yl(e.train_loss)}`), "train");
+  line(loss, epochs.filter((e) => e.val_loss !== null)
+    .map((e) => `${x(epochs.indexOf(e))},${yl(e.val_loss)}`), "val");
+  $("loss-range").textContent = values.length ? `0 to ${top.toPrecision(3)} nats per output` : "";
+  $("accuracy").dataset.epochs = String(epochs.length);
+}
+
+function renderModel(run) {
+  const model = modelOf(run);
+  const box = $("model");
+  $("promote").disabled = !model || model.live;
+  $("promote").textContent = model?.live ? "Its model is live" : "Promote its model";
+  const key = model ? `${model.id}:${model.live}` : "";
+  if (box.dataset.key === key) return;
+  box.dataset.key = key;
+  box.replaceChildren();
+  if (!model) return;
+  const head = document.createElement("h3");
+  head.className = "chart-title";
+  head.textContent = `Model #${model.id}: validation accuracy ${pct(model.val_accuracy)}` +
+    (model.live ? " · live" : model.promoted ? " · promoted" : "");
+  box.appendChild(head);
+  const confusion = model.confusion ?? [];
+  const order = model.confusion_order ?? [];
+  if (confusion.length && Array.isArray(confusion[0]?.[0])) {
+    // trash can: one 2 x 2 [predicted][true] per output
+    confusion.forEach((m, i) => box.appendChild(matrix(m, ["no", "yes"], order[i] ?? `output ${i}`)));
+  } else if (confusion.length) {
+    box.appendChild(matrix(confusion, order, "rows: percept · columns: true"));
+  }
+}
+
+function matrix(m, labels, caption) {
+  const table = document.createElement("table");
+  table.className = "confusion";
+  const cap = table.createCaption();
+  cap.textContent = caption;
+  const total = m.flat().reduce((s, v) => s + v, 0) || 1;
+  const head = table.createTHead().insertRow();
+  head.appendChild(document.createElement("th"));
+  for (const l of labels) head.appendChild(Object.assign(document.createElement("th"), { textContent: l }));
+  const body = table.createTBody();
+  m.forEach((row, i) => {
+    const tr = body.insertRow();
+    tr.appendChild(Object.assign(document.createElement("th"), { textContent: labels[i] ?? i }));
+    row.forEach((v, j) => {
+      const td = tr.insertCell();
+      td.textContent = String(v);
+      td.className = v ? (i === j ? "hit" : "miss") : "";
+      td.style.setProperty("--w", String(v / total));
+    });
+  });
+  return table;
+}
+
+// ------------------------------------------------------------------ actions
+
+async function startRun() {
+  const epochs = $("epochs").value.trim();
+  const body = { kind: $("kind").value, config: epochs ? { epochs: Number(epochs) } : null };
+  try {
+    const run = await post("/api/jobs", body);
+    say(`Started run #${run.id} (${run.kind}, ${run.n_examples} examples).`);
+    state.picked = run.id;
+  } catch (error) {
+    say(error.message, true);
+  }
+  await poll();
+}
+
+async function cancelRun() {
+  try {
+    const run = await post(`/api/jobs/${state.picked}/cancel`);
+    say(`Asked run #${run.id} to stop.`);
+  } catch (error) {
+    say(error.message, true);
+  }
+  await poll();
+}
+
+async function promote() {
+  const model = state.detail && modelOf(state.detail);
+  if (!model) return;
+  try {
+    const out = await post(`/api/models/${model.id}/promote`);
+    say(`Model #${out.id} is now the live ${out.kind} detector.`);
+  } catch (error) {
+    say(error.message, true);
+  }
+  await poll();
+}
+
+// ------------------------------------------------------------------ polling
+
+let polling = false;
+
+async function poll() {
+  if (polling) return;
+  polling = true;
+  try {
+    const [runs, models] = await Promise.all([api("/api/jobs?limit=50"), api("/api/models?limit=50")]);
+    state.models = models.items;
+    renderRuns(runs);
+    await refreshDetail();
+    document.body.dataset.ready = "true";
+  } catch (error) {
+    say(`Cannot reach the server: ${error.message}`, true);
+  } finally {
+    polling = false;
+  }
+}
+
+$("start").addEventListener("click", startRun);
+$("cancel").addEventListener("click", cancelRun);
+$("promote").addEventListener("click", promote);
+poll();
+setInterval(poll, POLL_MS);
