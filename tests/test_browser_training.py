@@ -103,3 +103,25 @@ def test_the_training_dashboard_runs_shows_and_promotes_a_detector(
         if update:
             page.screenshot(path=str(DOCS_SCREENSHOT))
     assert httpx.get(f"{url}/api/models/{model['id']}").json()["live"] is True
+
+
+def test_a_running_run_is_followed_and_cancelled(training_app, tmp_path: Path) -> None:
+    from playwright.sync_api import expect
+
+    url, _ = training_app
+    endless = {"epochs": 100_000, "patience": 0, "hidden": 8}  # runs until cancelled
+    run = httpx.post(f"{url}/api/jobs", json={"kind": "features", "config": endless}).json()
+    with chromium_page(tmp_path) as page:
+        page.goto(f"{url}/training")
+        row = page.locator(f'#runs tr[data-run="{run["id"]}"]')
+        expect(row).to_contain_text("running", timeout=30_000)
+        page.wait_for_function(  # the curves grow while it runs
+            "() => Number(document.getElementById('accuracy').dataset.epochs ?? 0) >= 3",
+            timeout=30_000,
+        )
+        expect(page.locator("#cancel")).to_be_enabled()
+        page.click("#cancel")
+        expect(page.locator("#message")).to_contain_text(f"Asked run #{run['id']} to stop.")
+        expect(row).to_contain_text("cancelled", timeout=30_000)
+        expect(page.locator("#cancel")).to_be_disabled()
+    assert httpx.get(f"{url}/api/jobs/{run['id']}").json()["status"] == "cancelled"
