@@ -67,6 +67,7 @@ def test_the_dashboards_and_their_assets_are_served(client: TestClient) -> None:
     page = client.get("/training")
     assert page.status_code == 200 and 'src="/static/training.js"' in page.text
     assert "/api/jobs" in client.get("/static/training.js").text
+    assert "function apiWithHeaders" in client.get("/static/common.js").text
 
 
 def test_map_is_the_live_maps_file(client: TestClient) -> None:

@@ -2,64 +2,23 @@
 // values (the paper's Figure 4), the views that task values most, and its teacher signals.
 // Reads GET /api/map once, then polls /api/views, /api/robot and /api/tasks; teaches with
 // POST /api/teach/{task}/reward|punish|undo|start|stop and creates tasks with POST /api/tasks.
+// Helpers ($, svg, api, post, say) are in common.js.
 "use strict";
 
 const POLL_MS = 1000;
 const VIEW_M = 0.6; // side of a view's square on the plan, metres
 const SHOWN_EVENTS = 50; // signals listed, the newest
-const SVG_NS = "http://www.w3.org/2000/svg";
 const GREY = [205, 205, 205];
 const GREEN = [20, 150, 60];
 const RED = [200, 40, 40];
 const COLOR_SCALE_MIN = 1.0; // values within +-1 are drawn on a scale of 1, as in the scene
 
-const $ = (id) => document.getElementById(id);
 const two = (v) => (Math.abs(v) < 0.005 ? 0 : v).toFixed(2); // no "-0.00" for the 1e-7 starts
 const state = {
   task: null, tasks: [], views: null, eventsKey: "", goalsKey: "", picked: null,
   waiting: false, // the message says we wait for the server: clear it once it answers
 };
 const LOADING = "Loading the stored views (a new database lays them out first, about 10 s)…";
-
-function svg(tag, attrs, parent) {
-  const el = document.createElementNS(SVG_NS, tag);
-  for (const [k, v] of Object.entries(attrs)) el.setAttribute(k, String(v));
-  if (parent) parent.appendChild(el);
-  return el;
-}
-
-async function api(path, options) {
-  return (await apiWithHeaders(path, options)).body;
-}
-
-async function apiWithHeaders(path, options) {
-  const response = await fetch(path, options);
-  const body = await response.json().catch(() => null);
-  if (!response.ok) throw new Error(errorText(response.status, body));
-  return { body, headers: response.headers };
-}
-
-function errorText(status, body) {
-  const detail = body?.detail;
-  if (Array.isArray(detail)) {
-    return `${status}: ${detail.map((d) => `${(d.loc ?? []).slice(1).join(".")} ${d.msg}`).join("; ")}`;
-  }
-  return `${status}: ${detail ?? "request failed"}`;
-}
-
-function post(path, body) {
-  return api(path, {
-    method: "POST",
-    headers: { "Content-Type": "application/json" },
-    body: JSON.stringify(body ?? {}),
-  });
-}
-
-function say(text, bad) {
-  const el = $("message");
-  el.textContent = text;
-  el.className = bad ? "message bad" : "message";
-}
 
 // ------------------------------------------------------------------ colours
 

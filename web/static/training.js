@@ -1,42 +1,13 @@
 // The training dashboard: every detector-training run, newest first; the chosen run's
 // accuracy and loss by epoch (followed live while it runs), its model's validation
 // confusion matrix, Cancel and Promote. Starts runs with POST /api/jobs; polls
-// GET /api/jobs, GET /api/jobs/{id} and GET /api/models.
+// GET /api/jobs, GET /api/jobs/{id} and GET /api/models. Helpers are in common.js.
 "use strict";
 
 const POLL_MS = 1000;
-const SVG_NS = "http://www.w3.org/2000/svg";
 const FINISHED = new Set(["completed", "failed", "cancelled"]);
 
-const $ = (id) => document.getElementById(id);
 const state = { runs: [], models: [], picked: null, detail: null, detailKey: "" };
-
-function svg(tag, attrs, parent) {
-  const el = document.createElementNS(SVG_NS, tag);
-  for (const [k, v] of Object.entries(attrs)) el.setAttribute(k, String(v));
-  if (parent) parent.appendChild(el);
-  return el;
-}
-
-async function api(path, options) {
-  const response = await fetch(path, options);
-  const body = await response.json().catch(() => null);
-  if (!response.ok) throw new Error(`${response.status}: ${body?.detail ?? "request failed"}`);
-  return body;
-}
-
-function post(path, body) {
-  return api(path, {
-    method: "POST",
-    headers: { "Content-Type": "application/json" },
-    body: JSON.stringify(body ?? {}),
-  });
-}
-
-function say(text, bad) {
-  $("message").textContent = text;
-  $("message").className = bad ? "message bad" : "message";
-}
 
 const pct = (v) => (Number.isFinite(v) ? `${(100 * v).toFixed(1)}%` : "–");
 
