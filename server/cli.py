@@ -212,7 +212,9 @@ def _serve(args: argparse.Namespace) -> int:
                         viser=not args.no_viser)  # fmt: skip
     _log_to_stderr()
     app = create_app(settings)
-    print(f"pavlov: serving on http://{args.host}:{args.port}/", file=sys.stderr)
+    base = f"http://{args.host}:{args.port}"
+    print(f"pavlov: serving on {base}/ (dashboards: {base}/teach, {base}/training; API: "
+          f"{base}/docs)", file=sys.stderr)  # fmt: skip
     uvicorn.run(app, host=args.host, port=args.port, timeout_graceful_shutdown=3)
     return 0
 

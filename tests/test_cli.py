@@ -190,6 +190,7 @@ def test_serve_answers_logs_and_stops_on_ctrl_c(tmp_path: Path) -> None:
         output = process.stdout.read()
         # the app's own progress reaches the terminal, not only uvicorn's lines
         assert f"pavlov: up: map 'office' (id 1), database {url}" in output
+        assert f"http://127.0.0.1:{port}/teach" in output  # where the dashboards are
     finally:
         if process.poll() is None:
             process.kill()
