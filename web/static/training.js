@@ -55,6 +55,7 @@ async function refreshDetail() {
   const key = `${summary.id}:${summary.status}:${summary.epochs_run}:${summary.model_id}`;
   if (key === state.detailKey && FINISHED.has(summary.status)) return renderModel(summary);
   const run = await api(`/api/jobs/${summary.id}`);
+  if (run.id !== state.picked) return; // another run was clicked meanwhile
   state.detailKey = key;
   state.detail = run;
   $("run-card").hidden = false;
