@@ -1,7 +1,9 @@
 // The training dashboard: every detector-training run, newest first; the chosen run's
-// accuracy and loss by epoch (followed live while it runs), its model's validation
-// confusion matrix, Cancel and Promote. Starts runs with POST /api/jobs; polls
-// GET /api/jobs, GET /api/jobs/{id} and GET /api/models. Helpers are in common.js.
+// accuracy and loss by epoch, its model's validation confusion matrix, Cancel and Promote.
+// Starts runs with POST /api/jobs; polls GET /api/jobs and GET /api/models; reads a
+// finished run once (GET /api/jobs/{id}) and follows a queued or running one through its
+// server-sent events (GET /api/jobs/{id}/events), so a long run is not re-read whole every
+// second. Helpers are in common.js.
 "use strict";
 
 const POLL_MS = 1000;
@@ -52,23 +54,77 @@ function pick(id) {
 async function refreshDetail() {
   const summary = state.runs.find((r) => r.id === state.picked);
   if (!summary) return;
-  const key = `${summary.id}:${summary.status}:${summary.epochs_run}:${summary.model_id}`;
-  if (key === state.detailKey && FINISHED.has(summary.status)) return renderModel(summary);
+  const key = `${summary.id}:${summary.status}:${summary.model_id}`;
+  if (key === state.detailKey) return renderModel(summary);
   const run = await api(`/api/jobs/${summary.id}`);
   if (run.id !== state.picked) return; // another run was clicked meanwhile
   state.detailKey = key;
   state.detail = run;
   $("run-card").hidden = false;
   $("run-title").textContent = `#${run.id} · ${run.kind}`;
-  const why = run.error ?? (run.stop_reason !== run.status ? run.stop_reason : null);
-  $("run-status").textContent = `${run.status}${why ? ` (${why})` : ""} · ${run.epochs_run} epoch(s)`;
   const c = run.config ?? {};
   $("run-config").textContent = ["model", "optimizer", "lr", "hidden", "epochs", "patience", "seed"]
     .filter((k) => c[k] !== undefined && c[k] !== null)
     .map((k) => `${k} ${c[k]}`).join(" · ") + ` · ${run.n_examples} examples`;
   $("cancel").disabled = FINISHED.has(run.status);
-  drawCurves(run.epochs);
+  if (FINISHED.has(run.status)) {
+    stopFollowing();
+    showStatus(run.status, run.error ?? (run.stop_reason !== run.status ? run.stop_reason : null),
+      run.epochs_run);
+    drawCurves(run.epochs);
+  } else {
+    follow(run);
+  }
   renderModel(run);
+}
+
+function showStatus(status, why, epochs) {
+  $("run-status").textContent = `${status}${why ? ` (${why})` : ""} · ${epochs} epoch(s)`;
+}
+
+// ------------------------------------------------------------------ following a run
+
+let source = null; // the EventSource of the run being followed
+let drawPending = false;
+
+function follow(run) {
+  if (source?.runId === run.id) return;
+  stopFollowing();
+  const epochs = [];
+  const es = new EventSource(`/api/jobs/${run.id}/events`);
+  es.runId = run.id;
+  es.onmessage = (message) => {
+    const event = JSON.parse(message.data);
+    if (event.type === "epoch") {
+      epochs.push(event);
+      if (!drawPending) { // at most one redraw a frame, however fast the epochs come
+        drawPending = true;
+        requestAnimationFrame(() => {
+          drawPending = false;
+          if (source === es) {
+            drawCurves(epochs);
+            showStatus(run.status === "queued" ? "running" : run.status, null, epochs.length);
+          }
+        });
+      }
+    } else if (event.type === "status" && FINISHED.has(event.status)) {
+      stopFollowing();
+      state.detailKey = ""; // read the finished run (and its model) once
+      poll();
+    }
+  };
+  // On a dropped connection the browser reconnects, and the stream starts again from the
+  // stored epochs.
+  es.onerror = () => {
+    epochs.length = 0;
+  };
+  source = es;
+  showStatus(run.status, null, run.epochs_run);
+}
+
+function stopFollowing() {
+  if (source) source.close();
+  source = null;
 }
 
 function line(chart, points, cls) {
