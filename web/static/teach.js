@@ -149,7 +149,7 @@ function renderPicked() {
   const deg = ((view.pose.theta * 180) / Math.PI).toFixed(0);
   const values = Object.entries(view.values).map(([task, v]) => `${task} ${v.toFixed(3)}`);
   $("picked-values").textContent =
-    `at (${view.pose.x.toFixed(1)}, ${view.pose.y.toFixed(1)}) m, heading ${deg}° (hidden from the learner) · ` +
+    `taken at (${view.pose.x.toFixed(1)}, ${view.pose.y.toFixed(1)}) m, ${deg}° (for people: the learner never reads a pose) · ` +
     (values.length ? values.join(" · ") : "no task yet");
 }
 
