@@ -162,6 +162,15 @@ def test_the_teaching_dashboard_teaches_with_keys_and_refuses_a_bad_size(
         expect(page.locator("#events tr")).to_have_count(2, timeout=30_000)
         expect(page.locator("#events tr").first).to_contain_text("undo #")
         expect(page.locator("#signals-hint")).to_have_text("2 in all, newest first")
+
+        page.click("#start")  # the robot homes: its target is ringed on the plan
+        expect(page.locator("#message")).to_contain_text("Started Lab: the robot is in teach mode")
+        expect(page.locator("#running")).to_have_text("the robot is learning Lab")
+        expect(page.locator("#plan-views rect.target")).to_have_count(1, timeout=30_000)
+        page.click("#stop")
+        expect(page.locator("#message")).to_contain_text("Stopped Lab: the robot is in manual mode")
+        expect(page.locator("#plan-views rect.target")).to_have_count(0, timeout=10_000)
+        expect(page.locator("#plan-views rect.feasible")).to_have_count(0)
         if update:
             page.fill("#size", "2")
             page.locator("body").press("r")
