@@ -111,6 +111,31 @@ def test_empty_task_name_is_422(client: TestClient, name: str) -> None:
     assert client.get("/api/tasks").json() == []
 
 
+@pytest.mark.parametrize("name", ["Room A/B", "/", "tab\there", "new\nline"])
+def test_a_task_name_that_cannot_be_a_path_segment_is_422(client: TestClient, name: str) -> None:
+    """``/`` splits ``/api/teach/{task}/...`` even as ``%2F``: such a task could be created
+    and then never taught."""
+    response = client.post("/api/tasks", json={"name": name})
+    assert response.status_code == 422
+    assert response.json()["detail"].startswith("name: a task name must not hold '/'")
+    assert client.get("/api/tasks").json() == []
+
+
+def test_a_task_name_with_url_characters_is_taught_through_its_escaped_path(
+    client: TestClient,
+) -> None:
+    from urllib.parse import quote
+
+    name = "50% of Room B? #2"
+    assert client.post("/api/tasks", json={"name": name}).status_code == 201
+    teaching_of(client).controller = StubFields([3], [3])
+    path = quote(name, safe="")
+    event = client.post(f"/api/teach/{path}/reward", json={"value": 1.0})
+    assert event.status_code == 200 and event.json()["task"] == name
+    assert [e["id"] for e in events_of(client, path)] == [event.json()["id"]]
+    assert values_of(client, name)[3] > 0.5
+
+
 # ---------------------------------------------------------------- reward error paths
 
 

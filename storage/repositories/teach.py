@@ -35,15 +35,19 @@ class DuplicateTask(ValueError):
 
 
 def create_task(*, session: Session, name: str) -> TeachTask:
-    """A new task named ``name`` (stripped; 1..64 characters).
+    """A new task named ``name`` (stripped; 1..64 characters, no ``/`` and no control
+    characters: the name is a path segment of the API, ``/api/teach/{task}/reward``, and a
+    ``/`` there, even escaped as ``%2F``, splits it).
 
     Raises:
-        ValueError: an empty or too long name.
+        ValueError: an empty or too long name, or one with a ``/`` or a control character.
         DuplicateTask: the name is taken.
     """
     name = name.strip()
     if not 1 <= len(name) <= MAX_TASK_NAME:
         raise ValueError(f"a task name must have 1 to {MAX_TASK_NAME} characters, got {name!r}")
+    if "/" in name or any(not ch.isprintable() for ch in name):
+        raise ValueError(f"a task name must not hold '/' or control characters, got {name!r}")
     if get_task_by_name(session=session, name=name) is not None:
         raise DuplicateTask(f"a task named {name!r} already exists")
     row = TeachTask(name=name)
