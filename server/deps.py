@@ -10,11 +10,12 @@ from __future__ import annotations
 from collections.abc import Callable, Iterator
 from typing import Annotated
 
-from fastapi import Depends, Request
+from fastapi import Depends, Path, Query, Request
 from sqlalchemy import Engine
 from sqlalchemy.orm import Session
 
 from server.live import LiveSession, LiveState
+from server.schemas import MAX_ROW_ID
 from server.settings import Settings
 from storage.db import transaction
 
@@ -60,3 +61,9 @@ SettingsDep = Annotated[Settings, Depends(get_settings)]
 EngineDep = Annotated[Engine, Depends(get_engine)]
 MapIdDep = Annotated[int, Depends(get_map_id)]
 GridSaverDep = Annotated[GridSaver, Depends(get_grid_saver)]
+
+RowId = Annotated[int, Path(le=MAX_ROW_ID, description="a row's id")]
+"""A path parameter naming a stored row: larger than any id can be is a 422, not a
+database overflow (a 500)."""
+Offset = Annotated[int, Query(ge=0, le=MAX_ROW_ID, description="rows to skip")]
+"""A page's offset: beyond any table's size is a 422, not a database overflow."""

@@ -23,6 +23,11 @@ assert get_args(Mode) == MODES, "Mode must list server.live.MODES in order"
 
 MAX_SEED = 2**31 - 1
 """Seeds are stored in 32-bit integer columns."""
+MAX_ROW_ID = 2**31 - 1
+"""The largest id a row can have: ids are 32-bit integer columns (PostgreSQL's ``integer``).
+A larger id in a request is refused (422) before it reaches the database, where it would
+overflow (SQLite's driver and PostgreSQL both raise)."""
+RowIdItem = Annotated[int, Field(le=MAX_ROW_ID)]
 
 
 # ---------------------------------------------------------------- health
@@ -273,7 +278,7 @@ class JobCreate(BaseModel):
 
     kind: JobKind
     config: JobConfigIn | None = None
-    example_ids: list[int] | None = Field(
+    example_ids: list[RowIdItem] | None = Field(
         default=None, description="grid (features) or camera (trashcan) example ids; null = all"
     )
 
@@ -382,8 +387,9 @@ class TeacherSignalIn(BaseModel):
 
     model_config = ConfigDict(extra="forbid", allow_inf_nan=False)
 
-    value: float = Field(default=1.0, ge=0.0, le=MAX_TEACHER_SIGNAL,
-                         description="finite, 0 to 10; 0 is a neutral signal")  # fmt: skip
+    value: float = Field(default=1.0, ge=0.0, le=MAX_TEACHER_SIGNAL, strict=True,
+                         description="a finite number, 0 to 10 (not a string or a boolean); "
+                         "0 is a neutral signal")  # fmt: skip
 
 
 class TeacherEventOut(BaseModel):

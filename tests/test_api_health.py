@@ -81,6 +81,51 @@ def test_map_is_the_live_maps_file(client: TestClient) -> None:
     assert {r["name"] for r in body["rooms"]} >= {"A", "B", "Lab"}
 
 
+BEYOND = 2**31  # one more than any id a 32-bit integer column holds
+LABELS = {"front": "door", "left": "wall", "back": "wall", "right": "wall"}
+
+
+@pytest.mark.parametrize(
+    ("method", "path", "param"),
+    [
+        ("get", f"/api/grids/{BEYOND}", "path.grid_id"),
+        ("get", f"/api/grids/{BEYOND}.png", "path.grid_id"),
+        ("put", f"/api/grids/{BEYOND}/labels", "path.grid_id"),
+        ("get", f"/api/jobs/{BEYOND}", "path.job_id"),
+        ("post", f"/api/jobs/{BEYOND}/cancel", "path.job_id"),
+        ("get", f"/api/jobs/{BEYOND}/events", "path.job_id"),
+        ("get", f"/api/models/{BEYOND}", "path.model_id"),
+        ("post", f"/api/models/{BEYOND}/promote", "path.model_id"),
+        ("get", f"/api/views/{BEYOND}.png", "path.view_id"),
+        ("get", f"/api/grids?offset={10**20}", "query.offset"),
+        ("get", f"/api/jobs?offset={10**20}", "query.offset"),
+        ("get", f"/api/models?offset={10**20}", "query.offset"),
+    ],
+)
+def test_an_id_or_offset_beyond_any_row_is_422_naming_it(
+    client: TestClient, method: str, path: str, param: str
+) -> None:
+    """Not a 500 from the database's integer overflow (SQLite's driver and PostgreSQL both
+    raise on it)."""
+    body = {"json": LABELS} if method == "put" else {}
+    response = client.request(method.upper(), path, **body)
+    assert response.status_code == 422
+    expected = f"{param}: Input should be less than or equal to {BEYOND - 1}"
+    assert response.json()["detail"] == expected
+
+
+def test_the_largest_id_reaches_the_database_and_is_404(client: TestClient) -> None:
+    response = client.get(f"/api/jobs/{BEYOND - 1}")
+    assert response.status_code == 404 and str(BEYOND - 1) in response.json()["detail"]
+
+
+def test_example_ids_beyond_any_row_are_422(client: TestClient) -> None:
+    response = client.post("/api/jobs", json={"kind": "features", "example_ids": [1, BEYOND]})
+    assert response.status_code == 422
+    assert response.json()["detail"].startswith("body.example_ids.1: Input should be less")
+    assert client.get("/api/jobs").json()["total"] == 0
+
+
 def test_unknown_route_is_json_404(client: TestClient) -> None:
     response = client.get("/api/nothing-here")
     assert response.status_code == 404

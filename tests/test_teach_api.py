@@ -149,6 +149,8 @@ def test_a_task_name_with_url_characters_is_taught_through_its_escaped_path(
         ('{"value": 1e308}', "less than or equal to 10"),
         ('{"value": -3}', "greater than or equal to 0"),
         ('{"value": "lots"}', "valid number"),
+        ('{"value": "2"}', "valid number"),  # a number, not a string of one
+        ('{"value": true}', "valid number"),  # nor a boolean taken for 1
     ],
 )
 @pytest.mark.parametrize("kind", ["reward", "punish"])

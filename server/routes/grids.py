@@ -9,7 +9,7 @@ from typing import Annotated
 
 from fastapi import APIRouter, Query, Response, status
 
-from server.deps import GridSaverDep, LiveDep, SessionDep
+from server.deps import GridSaverDep, LiveDep, Offset, RowId, SessionDep
 from server.routes.grid_picture import render_grid_png
 from server.schemas import (
     GridCapture,
@@ -36,7 +36,7 @@ router = APIRouter(prefix="/api/grids", tags=["grids"])
 def list_grids(
     session: SessionDep,
     labelled: Annotated[bool | None, Query(description="only labelled / unlabelled")] = None,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Offset = 0,
     limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50,
 ) -> GridPage:
     """One page of grid examples in id order (without their values)."""
@@ -71,7 +71,7 @@ def get_grid_counts(session: SessionDep) -> LabelCountsOut:
     response_class=Response,
     responses={200: {"content": {"image/png": {}}, "description": "the grid, robot facing up"}},
 )
-def get_grid_png(grid_id: int, session: SessionDep) -> Response:
+def get_grid_png(grid_id: RowId, session: SessionDep) -> Response:
     """The grid as a picture: robot facing up, the four quadrants outlined, the labels written."""
     row = _grid_or_404(session, grid_id)
     png = render_grid_png(row.grid, labels=row.labels, oracle_labels=row.oracle_labels)
@@ -79,13 +79,13 @@ def get_grid_png(grid_id: int, session: SessionDep) -> Response:
 
 
 @router.get("/{grid_id}", response_model=GridOut)
-def get_grid(grid_id: int, session: SessionDep) -> GridOut:
+def get_grid(grid_id: RowId, session: SessionDep) -> GridOut:
     """One grid example with its 32 x 32 log-odds."""
     return grid_detail(_grid_or_404(session, grid_id))
 
 
 @router.put("/{grid_id}/labels", response_model=GridOut)
-def put_grid_labels(grid_id: int, body: GridLabelsIn, session: SessionDep) -> GridOut:
+def put_grid_labels(grid_id: RowId, body: GridLabelsIn, session: SessionDep) -> GridOut:
     """Label all four directions (replacing earlier labels); the row is unchanged on error."""
     labels = body.model_dump(exclude={"labeller"})
     row = set_grid_labels(session=session, id=grid_id, labels=labels, labeller=body.labeller)

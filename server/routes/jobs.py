@@ -18,7 +18,7 @@ from pydantic import ValidationError
 from sqlalchemy.orm import Session, sessionmaker
 from starlette.concurrency import run_in_threadpool
 
-from server.deps import SessionDep
+from server.deps import Offset, RowId, SessionDep
 from server.jobs import (
     JobRunnerDep,
     TooFewExamples,
@@ -69,7 +69,7 @@ def create_job(body: JobCreate, request: Request, runner: JobRunnerDep) -> JobOu
 @router.get("", response_model=JobPage)
 def list_jobs(
     session: SessionDep,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Offset = 0,
     limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50,
 ) -> JobPage:
     """One page of training runs, newest first."""
@@ -79,13 +79,13 @@ def list_jobs(
 
 
 @router.get("/{job_id}", response_model=JobDetailOut)
-def get_job(job_id: int, session: SessionDep) -> JobDetailOut:
+def get_job(job_id: RowId, session: SessionDep) -> JobDetailOut:
     """One training run with its example ids and per-epoch metrics."""
     return job_detail(_run_or_404(session, job_id))
 
 
 @router.post("/{job_id}/cancel", response_model=JobOut, status_code=status.HTTP_202_ACCEPTED)
-def cancel_job(job_id: int, session: SessionDep, runner: JobRunnerDep) -> JobOut:
+def cancel_job(job_id: RowId, session: SessionDep, runner: JobRunnerDep) -> JobOut:
     """Cancel a queued run at once, or ask a running one to stop before its next epoch."""
     # The write comes first, for SQLite's sake (see create_job).
     cancelled_queued = cancel_queued_run(session=session, id=job_id)
@@ -107,7 +107,7 @@ def cancel_job(job_id: int, session: SessionDep, runner: JobRunnerDep) -> JobOut
     responses={200: {"content": {"text/event-stream": {}}, "description": "epoch events"}},
 )
 async def stream_job_events(
-    job_id: int, request: Request, runner: JobRunnerDep
+    job_id: RowId, request: Request, runner: JobRunnerDep
 ) -> StreamingResponse:
     """Server-sent events: ``data: {json}`` per epoch (stored ones first), then a final
     ``status`` event when the run has finished (see :mod:`server.jobs` for the payloads)."""

@@ -11,7 +11,7 @@ from typing import Annotated
 from fastapi import APIRouter, HTTPException, Query, Request, status
 
 from core.labels import FEATURES
-from server.deps import SessionDep
+from server.deps import Offset, RowId, SessionDep
 from server.jobs import current_detector, detector_state_name, load_detector
 from server.schemas import ModelOut, ModelPage
 from storage.errors import NotFound
@@ -25,7 +25,7 @@ router = APIRouter(prefix="/api/models", tags=["models"])
 def list_models(
     request: Request,
     session: SessionDep,
-    offset: Annotated[int, Query(ge=0)] = 0,
+    offset: Offset = 0,
     limit: Annotated[int, Query(ge=1, le=MAX_PAGE)] = 50,
 ) -> ModelPage:
     """One page of trained models, newest first."""
@@ -35,13 +35,13 @@ def list_models(
 
 
 @router.get("/{model_id}", response_model=ModelOut)
-def get_model(model_id: int, request: Request, session: SessionDep) -> ModelOut:
+def get_model(model_id: RowId, request: Request, session: SessionDep) -> ModelOut:
     """One trained model with its validation confusion matrix."""
     return model_out(_model_or_404(session, model_id), request)
 
 
 @router.post("/{model_id}/promote", response_model=ModelOut)
-def promote_detector(model_id: int, request: Request, session: SessionDep) -> ModelOut:
+def promote_detector(model_id: RowId, request: Request, session: SessionDep) -> ModelOut:
     """Make this model the live detector of its kind."""
     row = promote_model(session=session, id=model_id)  # a write first, for SQLite's sake
     checkpoint = row.run.checkpoint

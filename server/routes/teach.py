@@ -20,6 +20,7 @@ import cv2
 from fastapi import APIRouter, Depends, HTTPException, Path, Query, Request, Response, status
 from starlette.concurrency import run_in_threadpool
 
+from server.deps import RowId
 from server.schemas import (
     GoalViewOut,
     GoalViewsOut,
@@ -207,7 +208,7 @@ def list_views(teaching: TeachingDep) -> ViewsOut:
 
 @views_router.get("/{view_id}.png", response_class=Response,
                   responses={200: {"content": {"image/png": {}}}})  # fmt: skip
-def get_view_png(view_id: int, teaching: TeachingDep) -> Response:
+def get_view_png(view_id: RowId, teaching: TeachingDep) -> Response:
     """The stored view's (120, 720) grey panorama as a PNG."""
     panorama = teaching.panorama(view_id)
     if panorama is None:
