@@ -63,7 +63,7 @@ MapIdDep = Annotated[int, Depends(get_map_id)]
 GridSaverDep = Annotated[GridSaver, Depends(get_grid_saver)]
 
 RowId = Annotated[int, Path(le=MAX_ROW_ID, description="a row's id")]
-"""A path parameter naming a stored row: larger than any id can be is a 422, not a
-database overflow (a 500)."""
+"""A path parameter naming a stored row: one larger than any id can be is a 422, not the
+database's integer overflow (a 500; see :data:`server.schemas.MAX_ROW_ID`)."""
 Offset = Annotated[int, Query(ge=0, le=MAX_ROW_ID, description="rows to skip")]
 """A page's offset: beyond any table's size is a 422, not a database overflow."""

@@ -25,9 +25,10 @@ MAX_SEED = 2**31 - 1
 """Seeds are stored in 32-bit integer columns."""
 MAX_ROW_ID = 2**31 - 1
 """The largest id a row can have: ids are 32-bit integer columns (PostgreSQL's ``integer``).
-A larger id in a request is refused (422) before it reaches the database, where it would
-overflow (SQLite's driver and PostgreSQL both raise)."""
+A larger id in a request is refused (422) before it reaches the database, which would raise
+(PostgreSQL above this, SQLite's driver above 2**63 - 1) and answer 500."""
 RowIdItem = Annotated[int, Field(le=MAX_ROW_ID)]
+"""A row id inside a request body (see :data:`MAX_ROW_ID`)."""
 
 
 # ---------------------------------------------------------------- health

@@ -105,8 +105,8 @@ LABELS = {"front": "door", "left": "wall", "back": "wall", "right": "wall"}
 def test_an_id_or_offset_beyond_any_row_is_422_naming_it(
     client: TestClient, method: str, path: str, param: str
 ) -> None:
-    """Not a 500 from the database's integer overflow (SQLite's driver and PostgreSQL both
-    raise on it)."""
+    """Not a 500 from the database's integer overflow (PostgreSQL raises above 2**31 - 1,
+    SQLite's driver above 2**63 - 1; the offsets here are above both)."""
     body = {"json": LABELS} if method == "put" else {}
     response = client.request(method.upper(), path, **body)
     assert response.status_code == 422
