@@ -22,12 +22,14 @@ import numpy as np  # noqa: E402
 from sqlalchemy import Engine  # noqa: E402
 from sqlalchemy.orm import Session  # noqa: E402
 
+from core.experiments import args as arg_types  # noqa: E402
 from core.labels import DIRECTIONS, FEATURES  # noqa: E402
 from core.world import MapError, load_world  # noqa: E402
 from core.world.model import World  # noqa: E402
 from storage.db import (  # noqa: E402
     DatabaseUnavailable,
     check_connection,
+    checked_url,
     make_engine,
     redacted,
     session_factory,
@@ -83,10 +85,10 @@ def _parser() -> argparse.ArgumentParser:
 
     serve = command("serve", _serve, "serve the live robot, its API and the teacher's scene")
     serve.add_argument("--host", default="127.0.0.1", help="bind address (default: loopback)")
-    serve.add_argument("--port", type=int, default=8000)
+    serve.add_argument("--port", type=_port, default=8000)
     _add_db(serve)
     _add_map(serve)
-    serve.add_argument("--seed", type=int, default=0)
+    serve.add_argument("--seed", type=arg_types.seed, default=0)
     serve.add_argument("--rate", type=_rate, default=10.0,
                        help="simulation steps per second (0.5 to 50)")  # fmt: skip
     serve.add_argument(
@@ -110,13 +112,13 @@ def _parser() -> argparse.ArgumentParser:
     collect.add_argument("--kind", choices=("grids", "camera"), default="grids")
     _add_db(collect)
     _add_map(collect)
-    collect.add_argument("--seed", type=int, default=0)
+    collect.add_argument("--seed", type=arg_types.seed, default=0)
     collect.add_argument("--every", type=int, default=10, help="steps between examples")
 
     sim = command("sim", _sim, "run the simulator headless and write a snapshot report")
     _add_map(sim)
-    sim.add_argument("--seed", type=int, default=0)
-    sim.add_argument("--steps", type=int, default=200)
+    sim.add_argument("--seed", type=arg_types.seed, default=0)
+    sim.add_argument("--steps", type=arg_types.positive_int, default=200)
     sim.add_argument("--out", type=Path, required=True, help="output directory")
 
     experiment = command("experiment", _experiment, "run core.experiments.NAME.main(ARGS)")
@@ -126,7 +128,28 @@ def _parser() -> argparse.ArgumentParser:
 
 
 def _add_db(parser: argparse.ArgumentParser) -> None:
-    parser.add_argument("--db", metavar="URL", help="SQLAlchemy URL (default: SQLite in user data)")
+    parser.add_argument("--db", metavar="URL", type=_db_url,
+                        help="SQLAlchemy URL (default: SQLite in user data)")  # fmt: skip
+
+
+def _db_url(text: str) -> str:
+    """``--db``: a URL SQLAlchemy can parse and has a dialect for (nothing connects yet)."""
+    try:
+        checked_url(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
+    return text
+
+
+def _port(text: str) -> int:
+    """``--port``: a TCP port, 1 to 65535."""
+    try:
+        port = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    if not 1 <= port <= 65535:
+        raise argparse.ArgumentTypeError(f"must be from 1 to 65535, got {port}")
+    return port
 
 
 def _number(text: str) -> float:
@@ -168,7 +191,13 @@ def _world(args: argparse.Namespace) -> World:
 
 
 def _checked_engine(url: str | None) -> Engine:
-    """An engine whose database answers (DatabaseUnavailable otherwise)."""
+    """An engine whose database answers (DatabaseUnavailable otherwise; a URL that is not
+    one is a CliError)."""
+    if url is not None:
+        try:
+            checked_url(url)
+        except ValueError as error:
+            raise CliError(f"--db: {error}") from None
     engine = make_engine(url)
     try:
         check_connection(engine)

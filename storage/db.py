@@ -15,7 +15,7 @@ from typing import Any
 import platformdirs
 from sqlalchemy import Engine, create_engine, event, text
 from sqlalchemy.engine import URL, make_url
-from sqlalchemy.exc import DBAPIError, SQLAlchemyError
+from sqlalchemy.exc import ArgumentError, DBAPIError, NoSuchModuleError, SQLAlchemyError
 from sqlalchemy.orm import Session, sessionmaker
 
 SQLITE_FILENAME = "pavlov.sqlite"
@@ -38,6 +38,25 @@ def default_database_url() -> str:
 def redacted(url: str | URL) -> str:
     """The URL as text with any password replaced by ``***``."""
     return make_url(url).render_as_string(hide_password=True)
+
+
+def checked_url(url: str) -> URL:
+    """``url`` parsed, with a dialect SQLAlchemy can load; ``ValueError`` saying what is
+    wrong otherwise (the text itself is not echoed: it may hold a password)."""
+    try:
+        sa_url = make_url(url)
+    except ArgumentError:
+        raise ValueError(
+            "not a database URL (dialect[+driver]://user:password@host/database, "
+            "or sqlite:///PATH)"
+        ) from None
+    try:
+        sa_url.get_dialect()
+    except NoSuchModuleError:
+        raise ValueError(
+            f"no database driver for {sa_url.drivername!r} (e.g. sqlite, postgresql+psycopg)"
+        ) from None
+    return sa_url
 
 
 def make_engine(url: str | None = None, **engine_options: Any) -> Engine:

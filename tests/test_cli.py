@@ -99,6 +99,50 @@ def test_serve_refuses_a_rate_out_of_range_before_starting(
     assert f"pavlov serve: error: {message}" in capsys.readouterr().err
 
 
+NOT_A_URL = "not a database URL (dialect[+driver]://user:password@host/database, or sqlite:///PATH)"
+
+
+@pytest.mark.parametrize(
+    ("argv", "prog", "message"),
+    [
+        (["serve", "--port", "99999"], "serve",
+         "argument --port: must be from 1 to 65535, got 99999"),
+        (["serve", "--port", "-1"], "serve", "argument --port: must be from 1 to 65535, got -1"),
+        (["serve", "--seed", "-1"], "serve",
+         "argument --seed: must be from 0 to 2147483647, got -1"),
+        (["serve", "--db", "notaurl"], "serve", f"argument --db: {NOT_A_URL}"),
+        (["serve", "--db", "foo://x"], "serve",
+         "argument --db: no database driver for 'foo' (e.g. sqlite, postgresql+psycopg)"),
+        (["db", "upgrade", "--db", "notaurl"], "db upgrade", f"argument --db: {NOT_A_URL}"),
+        (["collect", "--n", "2", "--labeller", "oracle", "--seed", "3000000000"], "collect",
+         "argument --seed: must be from 0 to 2147483647, got 3000000000"),
+        (["sim", "--steps", "0", "--out", "x"], "sim",
+         "argument --steps: must be at least 1, got 0"),
+        (["experiment", "teach", "--seed", "-1", "--out", "x"], "experiment teach",
+         "argument --seed: must be from 0 to 2147483647, got -1"),
+        (["experiment", "teach", "--workers", "0", "--out", "x"], "experiment teach",
+         "argument --workers: must be at least 1, got 0"),
+        (["experiment", "teach", "--seeds", "0", "--out", "x"], "experiment teach",
+         "argument --seeds: must be at least 1, got 0"),
+        (["experiment", "navigate", "--laps", "0", "--out", "x"], "experiment navigate",
+         "argument --laps: must be at least 1, got 0"),
+        (["experiment", "recycle", "--runs", "two", "--out", "x"], "experiment recycle",
+         "argument --runs: must be a whole number, got 'two'"),
+        (["experiment", "features", "--seed", "1.5", "--out", "x"], "experiment features",
+         "argument --seed: must be a whole number, got '1.5'"),
+    ],
+)  # fmt: skip
+def test_a_bad_option_is_one_usage_error_before_anything_runs(
+    argv: list[str], prog: str, message: str, capsys: pytest.CaptureFixture, tmp_path: Path
+) -> None:
+    """Each once gave a traceback, ran with nothing to do, or (``--port 99999``) hung."""
+    with pytest.raises(SystemExit) as stopped:
+        main([a if a != "x" else str(tmp_path / "out") for a in argv])
+    assert stopped.value.code == 2
+    assert f"pavlov {prog}: error: {message}" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()  # nothing was written
+
+
 def test_missing_map_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     missing = tmp_path / "nowhere.json"
     url = f"sqlite:///{tmp_path / 'c.sqlite'}"

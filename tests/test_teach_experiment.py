@@ -67,11 +67,18 @@ def test_db_without_the_pavlov_command_is_refused(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize("views", ["0", "329"])
-def test_a_number_of_views_out_of_range_is_refused(tmp_path: Path, views: str) -> None:
+def test_a_number_of_views_out_of_range_is_refused(
+    tmp_path: Path, views: str, capsys: pytest.CaptureFixture
+) -> None:
     from core.experiments import teach
 
-    with pytest.raises(SystemExit, match=rf"--views {views}: n_views must be in 1\.\.328"):
+    with pytest.raises(SystemExit) as stopped:
         teach.main(["--views", views, "--quick", "--out", str(tmp_path)])
+    assert stopped.value.code == 2  # a usage error, as argparse gives
+    expected = (
+        f"pavlov experiment teach: error: argument --views: n_views must be in 1..328, got {views}"
+    )
+    assert expected in capsys.readouterr().err
     assert not (tmp_path / "results.json").exists()
 
 
@@ -147,11 +154,13 @@ def test_ctrl_c_stops_the_workers_and_says_so(tmp_path: Path) -> None:
             process.wait()
 
 
-def test_no_worker_is_refused(tmp_path: Path) -> None:
+def test_no_worker_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     from core.experiments import teach
 
-    with pytest.raises(SystemExit, match="--workers 0: at least one process"):
+    with pytest.raises(SystemExit) as stopped:
         teach.main(["--workers", "0", "--quick", "--out", str(tmp_path)])
+    assert stopped.value.code == 2
+    assert "argument --workers: must be at least 1, got 0" in capsys.readouterr().err
 
 
 def test_the_paper_plan_is_taught_with_ideal_areas() -> None:

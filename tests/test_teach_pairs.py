@@ -108,6 +108,8 @@ def test_a_cached_table_is_read_back_and_reported(setup, tmp_path: Path, capsys)
     assert "| every_pose_a_view | 1.000 |" in (tmp_path / "report.md").read_text()
 
 
-def test_bad_worker_counts_are_refused(tmp_path: Path) -> None:
-    with pytest.raises(SystemExit, match="--workers must be at least 1"):
+def test_bad_worker_counts_are_refused(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
+    with pytest.raises(SystemExit) as stopped:
         tp.main(["--workers", "0", "--out", str(tmp_path)])
+    assert stopped.value.code == 2
+    assert "argument --workers: must be at least 1, got 0" in capsys.readouterr().err

@@ -26,6 +26,7 @@ import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
+from core.experiments import args as arg_types
 from core.experiments.datasets import GridDataset, collect_grids
 from core.labels import FEATURES
 from core.learn import TrainConfig, Trainer, predict_features, quadrants_from_grid
@@ -72,7 +73,9 @@ def progress(message: str) -> None:
 def parse_args(argv: list[str]) -> argparse.Namespace:
     parser = argparse.ArgumentParser(prog="pavlov experiment features", description=__doc__)
     parser.add_argument("--map", default=None, help="map JSON file (default: built-in office)")
-    parser.add_argument("--seed", type=int, default=0, help="seeds routes, splits and nets")
+    parser.add_argument(
+        "--seed", type=arg_types.seed, default=0, help="seeds routes, splits and nets"
+    )
     parser.add_argument("--out", required=True, help="output directory")
     parser.add_argument("--quick", action="store_true", help="tiny run (tests)")
     return parser.parse_args(argv)

@@ -36,6 +36,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.experiments import args as arg_types
 from core.labels import FEATURES
 from core.nav.executor import ExecutorConfig, estimate_action_model, estimate_odometry_scale
 from core.nav.map_model import world_model
@@ -183,7 +184,7 @@ def _report(results: dict, out: Path) -> None:
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="pavlov experiment navigate")
     parser.add_argument("--map", default=None, help="map JSON (default: built-in office)")
-    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--seed", type=arg_types.seed, default=0)
     parser.add_argument(
         "--observations", choices=("oracle", "table1", "detector"), default="oracle"
     )
@@ -193,8 +194,8 @@ def main(argv: list[str]) -> int:
         "--confusion", default=DEFAULT_CONFUSION, help="results.json for detector-confusion"
     )
     parser.add_argument("--out", required=True)
-    parser.add_argument("--seeds", type=int, default=10)
-    parser.add_argument("--laps", type=int, default=3)
+    parser.add_argument("--seeds", type=arg_types.positive_int, default=10)
+    parser.add_argument("--laps", type=arg_types.positive_int, default=3)
     parser.add_argument("--quick", action="store_true", help="2 seeds, 1 lap, small estimate")
     parser.add_argument(
         "--initial-belief",

@@ -14,6 +14,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.experiments import args as arg_types
 from core.nav.recycle import RecycleResult, run_recycle
 from core.world import load_world
 from core.world.model import World
@@ -50,8 +51,9 @@ def _plot(world: World, runs: dict[str, list[RecycleResult]], out: Path) -> None
 def main(argv: list[str]) -> int:
     parser = argparse.ArgumentParser(prog="pavlov experiment recycle")
     parser.add_argument("--map", default=None)
-    parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--runs", type=int, default=3, help="hunts per can position")
+    parser.add_argument("--seed", type=arg_types.seed, default=0)
+    parser.add_argument("--runs", type=arg_types.positive_int, default=3,
+                        help="hunts per can position")  # fmt: skip
     parser.add_argument("--out", required=True)
     parser.add_argument("--quick", action="store_true")
     args = parser.parse_args(argv)

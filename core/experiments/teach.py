@@ -25,6 +25,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.experiments import args as arg_types
 from core.experiments.teach_areas import area_report, area_variants
 from core.geometry import line_of_sight
 from core.views.cache import MemoryPoseDiffCache, PoseDiffCache
@@ -258,9 +259,12 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     """
     ap = argparse.ArgumentParser(prog="pavlov experiment teach", description=__doc__)
     ap.add_argument("--map", default=None, help="world JSON (default: the built-in office)")
-    ap.add_argument("--seed", type=int, default=0, help="capture headings and stored views")
+    ap.add_argument(
+        "--seed", type=arg_types.seed, default=0, help="capture headings and stored views"
+    )
     ap.add_argument("--policy", choices=("rejection", "greedy", "both"), default="both")
-    ap.add_argument("--seeds", type=int, default=5, help="learning seeds per task and policy")
+    ap.add_argument("--seeds", type=arg_types.positive_int, default=5,
+                    help="learning seeds per task and policy")  # fmt: skip
     ap.add_argument(
         "--move",
         choices=("paper", "estimated"),
@@ -321,13 +325,11 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     ap.add_argument("--quick", action="store_true", help="10 epochs, 2 seeds")
     ap.add_argument(
         "--workers",
-        type=int,
+        type=arg_types.positive_int,
         default=os.cpu_count() or 1,
         help="processes computing the stored views' pose differences (default: one per core)",
     )
     args = ap.parse_args(argv)
-    if args.workers < 1:
-        raise SystemExit(f"--workers {args.workers}: at least one process is needed")
     if args.db is not None and pose_cache is None:
         raise SystemExit("--db needs the pavlov command: pavlov experiment teach --db URL")
     out = Path(args.out)
@@ -348,8 +350,8 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
             # the layout's pose differences, all at once by the workers
             prefetch=lambda pairs: compute_estimates(estimates, pairs, args.workers),
         )
-    except ValueError as err:  # --views out of range
-        raise SystemExit(f"--views {args.views}: {err}") from None
+    except ValueError as err:  # --views out of range for this map's capture grid
+        ap.error(f"argument --views: {err}")
     _log(
         f"{len(capture)} capture poses, {len(views)} stored views "
         f"({time.perf_counter() - t0:.1f} s)"

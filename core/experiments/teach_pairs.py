@@ -40,6 +40,7 @@ from pathlib import Path
 
 import numpy as np
 
+from core.experiments import args as arg_types
 from core.experiments.teach import TASKS, experiment_capture, experiment_layout
 from core.experiments.teach_areas import area_report
 from core.geometry import line_of_sight, wrap_angle
@@ -360,12 +361,10 @@ def _report(results: dict[str, object]) -> str:
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(prog="pavlov experiment teach_pairs", description=__doc__)
     ap.add_argument("--map", default=None)
-    ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--workers", type=int, default=2)
+    ap.add_argument("--seed", type=arg_types.seed, default=0)
+    ap.add_argument("--workers", type=arg_types.positive_int, default=2)
     ap.add_argument("--out", required=True)
     args = ap.parse_args(argv)
-    if args.workers < 1:
-        raise SystemExit(f"--workers must be at least 1, got {args.workers}")
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()

@@ -1,0 +1,38 @@
+"""Command-line value types shared by the experiments and the ``pavlov`` command.
+
+Each turns the text of one option into its value or raises
+:class:`argparse.ArgumentTypeError`, which argparse reports as one ``error: argument ...``
+line with exit status 2 instead of a traceback later on.
+"""
+
+from __future__ import annotations
+
+import argparse
+
+__all__ = ["MAX_SEED", "positive_int", "seed"]
+
+MAX_SEED = 2**31 - 1
+"""The largest seed: seeds are stored in the app's 32-bit integer columns."""
+
+
+def _integer(text: str) -> int:
+    try:
+        return int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+
+
+def seed(text: str) -> int:
+    """A seed: a whole number from 0 to :data:`MAX_SEED`."""
+    value = _integer(text)
+    if not 0 <= value <= MAX_SEED:
+        raise argparse.ArgumentTypeError(f"must be from 0 to {MAX_SEED}, got {value}")
+    return value
+
+
+def positive_int(text: str) -> int:
+    """A count of at least one (steps, worker processes)."""
+    value = _integer(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
+    return value
