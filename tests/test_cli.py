@@ -143,6 +143,13 @@ def test_a_bad_option_is_one_usage_error_before_anything_runs(
     assert not (tmp_path / "out").exists()  # nothing was written
 
 
+def test_the_command_line_and_the_api_take_the_same_seeds() -> None:
+    from core.experiments.args import MAX_SEED as CLI_MAX
+    from server.schemas import MAX_SEED as API_MAX
+
+    assert CLI_MAX == API_MAX == 2**31 - 1
+
+
 def test_missing_map_file_exits_2(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
     missing = tmp_path / "nowhere.json"
     url = f"sqlite:///{tmp_path / 'c.sqlite'}"

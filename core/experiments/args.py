@@ -12,7 +12,9 @@ import argparse
 __all__ = ["MAX_SEED", "positive_int", "seed"]
 
 MAX_SEED = 2**31 - 1
-"""The largest seed: seeds are stored in the app's 32-bit integer columns."""
+"""The largest seed: seeds are stored in the app's 32-bit integer columns (the API's own
+limit, ``server.schemas.MAX_SEED``, is the same; ``tests/test_cli.py`` holds them equal,
+since only the CLI may import the experiments)."""
 
 
 def _integer(text: str) -> int:
