@@ -16,6 +16,7 @@ from storage.repositories import (
     create_task,
     ensure_task_values,
     get_or_create_map,
+    get_task_by_name,
     last_undoable_event,
     list_stored_views,
     list_tasks,
@@ -45,6 +46,17 @@ def test_tasks_are_unique_and_named(db_session: Session) -> None:
     with pytest.raises(ValueError, match="1 to 64"):
         create_task(session=db_session, name="  ")
     assert [t.name for t in list_tasks(session=db_session)] == ["Lab"]
+
+
+@pytest.mark.parametrize("name", ["a\x00b", "Room A/B", "tab\tname"])
+def test_a_name_no_task_can_have_is_refused_and_never_looked_up(
+    db_session: Session, name: str
+) -> None:
+    """A NUL in a query's text is an error on PostgreSQL (it was a 500 at the API)."""
+    with pytest.raises(ValueError, match="must not hold '/' or control characters"):
+        create_task(session=db_session, name=name)
+    assert get_task_by_name(session=db_session, name=name) is None
+    assert list_tasks(session=db_session) == []
 
 
 def test_a_map_stores_each_view_index_once(db_session: Session) -> None:

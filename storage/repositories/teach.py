@@ -46,7 +46,7 @@ def create_task(*, session: Session, name: str) -> TeachTask:
     name = name.strip()
     if not 1 <= len(name) <= MAX_TASK_NAME:
         raise ValueError(f"a task name must have 1 to {MAX_TASK_NAME} characters, got {name!r}")
-    if "/" in name or any(not ch.isprintable() for ch in name):
+    if not _path_safe(name):
         raise ValueError(f"a task name must not hold '/' or control characters, got {name!r}")
     if get_task_by_name(session=session, name=name) is not None:
         raise DuplicateTask(f"a task named {name!r} already exists")
@@ -60,8 +60,16 @@ def create_task(*, session: Session, name: str) -> TeachTask:
 
 
 def get_task_by_name(*, session: Session, name: str) -> TeachTask | None:
-    """The task named ``name``, or None."""
+    """The task named ``name``, or None (at once for a name no task can have: PostgreSQL
+    refuses a NUL in a query's text)."""
+    if not _path_safe(name):
+        return None
     return session.scalars(select(TeachTask).where(TeachTask.name == name)).one_or_none()
+
+
+def _path_safe(name: str) -> bool:
+    """No ``/`` and only printable characters (no NUL, no control characters)."""
+    return "/" not in name and name.isprintable()
 
 
 def list_tasks(*, session: Session) -> list[TeachTask]:
