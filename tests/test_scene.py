@@ -118,11 +118,15 @@ def test_pause_step_rate_and_reset(scene: SceneAdapter, live: LiveSession) -> No
     gui.seed.value = 7
     press(gui.reset)
     assert live.seed == 7 and live.snapshot().step == 0
+    gui.seed.value = 2**31  # beyond the seed column of a saved grid: refused, field restored
+    press(gui.step)
+    press(gui.reset)
+    assert live.seed == 7 and live.snapshot().step == 1 and gui.seed.value == 7
     press(gui.pause)
     assert not live.paused
     scene.render(live.snapshot())
     assert gui.pause.label == "Pause"
-    assert "Step 0" in gui.status.content
+    assert "Step 1" in gui.status.content  # the refused reset left the stepped robot as it was
 
 
 # ---------------------------------------------------------------- label this grid

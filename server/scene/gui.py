@@ -22,6 +22,7 @@ import viser
 from core.labels import DIRECTIONS, FEATURES
 from server.live import LiveSession, LiveState
 from server.scene import frames
+from server.schemas import MAX_SEED
 
 log = logging.getLogger(__name__)
 
@@ -103,7 +104,7 @@ class TeacherPanel:
             self.rate = gui.add_slider(
                 "Rate (Hz)", min=0.5, max=50.0, step=0.5, initial_value=float(state.rate_hz)
             )
-            self.seed = gui.add_number("Seed", int(state.seed), min=0, step=1)
+            self.seed = gui.add_number("Seed", int(state.seed), min=0, max=MAX_SEED, step=1)
             self.reset = gui.add_button("Reset", icon=viser.Icon.REFRESH)
 
         for button, v, w in (
@@ -170,6 +171,11 @@ class TeacherPanel:
 
     def _submit_reset(self) -> None:
         seed = int(self.seed.value)
+        # The field's bounds are the browser's to keep; a seed beyond them is refused here,
+        # since each saved grid stores the seed in a 32-bit column.
+        if not 0 <= seed <= MAX_SEED:
+            self.seed.value = int(self._live.seed)
+            return
         self._live.submit(lambda s: s.reset(seed))
 
     def capture_grid(self) -> LiveState:
