@@ -143,10 +143,7 @@ def _db_url(text: str) -> str:
 
 def _port(text: str) -> int:
     """``--port``: a TCP port, 1 to 65535."""
-    try:
-        port = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be a whole number, got {text!r}") from None
+    port = arg_types.whole_number(text)
     if not 1 <= port <= 65535:
         raise argparse.ArgumentTypeError(f"must be from 1 to 65535, got {port}")
     return port

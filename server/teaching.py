@@ -440,18 +440,14 @@ class TeachingService:
         self._notify()
         return event
 
-    def events(self, name: str, newest: int | None = None) -> list[TeacherSignal]:
-        """The task's events, oldest first; only the ``newest`` ones if given."""
+    def events(self, name: str, newest: int | None = None) -> tuple[list[TeacherSignal], int]:
+        """(the task's events, oldest first, only the ``newest`` ones if given; how many it
+        has in all, undos included), read in one transaction."""
         task = self.task(name)
         with transaction(self.sessions) as session:
             rows = list_teacher_events(session=session, task_id=task.id, newest=newest)
-            return [_signal_of(r, task.name) for r in rows]
-
-    def event_count(self, name: str) -> int:
-        """How many events the task has, undos included."""
-        task = self.task(name)
-        with transaction(self.sessions) as session:
-            return count_teacher_events(session=session, task_id=task.id)
+            total = count_teacher_events(session=session, task_id=task.id)
+            return [_signal_of(r, task.name) for r in rows], total
 
     def active_fields(self) -> tuple[np.ndarray, np.ndarray, bool]:
         """``(s, s', terminal)``: the positions a signal updates, those it bootstraps from."""

@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import argparse
 
-__all__ = ["MAX_SEED", "positive_int", "seed"]
+__all__ = ["MAX_SEED", "positive_int", "seed", "whole_number"]
 
 MAX_SEED = 2**31 - 1
 """The largest seed: seeds are stored in the app's 32-bit integer columns (the API's own
@@ -17,7 +17,8 @@ limit, ``server.schemas.MAX_SEED``, is the same; ``tests/test_cli.py`` holds the
 since only the CLI may import the experiments)."""
 
 
-def _integer(text: str) -> int:
+def whole_number(text: str) -> int:
+    """An int, or the error argparse reports for text that is not one."""
     try:
         return int(text)
     except ValueError:
@@ -26,7 +27,7 @@ def _integer(text: str) -> int:
 
 def seed(text: str) -> int:
     """A seed: a whole number from 0 to :data:`MAX_SEED`."""
-    value = _integer(text)
+    value = whole_number(text)
     if not 0 <= value <= MAX_SEED:
         raise argparse.ArgumentTypeError(f"must be from 0 to {MAX_SEED}, got {value}")
     return value
@@ -34,7 +35,7 @@ def seed(text: str) -> int:
 
 def positive_int(text: str) -> int:
     """A count of at least one (steps, worker processes)."""
-    value = _integer(text)
+    value = whole_number(text)
     if value < 1:
         raise argparse.ArgumentTypeError(f"must be at least 1, got {value}")
     return value

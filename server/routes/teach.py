@@ -129,8 +129,9 @@ def list_events(
     """The task's teacher events, oldest first (the newest ``limit`` of them if given); the
     ``X-Total-Count`` header says how many the task has in all."""
     info = _task_or_404(teaching, task)
-    response.headers["X-Total-Count"] = str(teaching.event_count(info.name))
-    return [_event_out(e) for e in teaching.events(info.name, limit)]
+    events, total = teaching.events(info.name, limit)
+    response.headers["X-Total-Count"] = str(total)
+    return [_event_out(e) for e in events]
 
 
 # ---------------------------------------------------------------- teacher signals

@@ -158,6 +158,7 @@ class TeachPanel:
         self._position = {int(v): k for k, v in enumerate(self.view_ids)}
         self._lock = threading.RLock()  # refreshes come from viser's pool and the API
         self._task_names: list[str] = []
+        self._values: Mapping[str, np.ndarray] = {}  # as of the last refresh_values
         self._shown_key: tuple[Any, ...] | None = None
         self.squares: Any = None
         self.plates: Any = None
@@ -209,7 +210,7 @@ class TeachPanel:
             self.goal = gui.add_image(np.zeros((12, 72, 3), np.uint8), label="Goal view",
                                       format="png", visible=False)  # fmt: skip
         self._goal_shown: tuple[str, int] | None = None
-        self.task.on_update(lambda _: self.refresh_goal(self.teaching.all_values()))
+        self.task.on_update(lambda _: self.refresh_goal(self._values))
         self.create.on_click(lambda _: self.create_task())
         self.start.on_click(lambda _: self.start_teaching())
         self.stop.on_click(lambda _: self.stop_teaching())
@@ -305,6 +306,7 @@ class TeachPanel:
         """Recolour the squares from the current values (re-laid out when tasks change)."""
         values = self.teaching.all_values()
         with self._lock:
+            self._values = values  # every change of values comes through here (listener)
             names = list(values)
             colors = (
                 np.stack([value_colors(values[n]) for n in names], axis=1).reshape(-1, 3)
@@ -360,14 +362,14 @@ class TeachPanel:
                                       np.full(n, Z_PLATE)]).astype(np.float32)  # fmt: skip
             self.plates = scene.add_batched_meshes_simple(
                 "/world/views/plates", *_rectangle(*plate_extent(len(names))),
-                batched_wxyzs=_identity(n), batched_positions=plates,
+                batched_wxyzs=yaw_wxyz_batch(np.zeros(n)), batched_positions=plates,
                 batched_colors=PLATE_COLOR, **flat,
             )  # fmt: skip
             side, _ = square_size(len(names))
             positions = square_positions(self.poses, len(names))
             self.squares = scene.add_batched_meshes_simple(
                 "/world/views/values", *_rectangle(side, side),
-                batched_wxyzs=_identity(len(positions)), batched_positions=positions,
+                batched_wxyzs=yaw_wxyz_batch(np.zeros(len(positions))), batched_positions=positions,
                 batched_colors=colors, **flat,
             )  # fmt: skip
         selected = self.selected_task()
@@ -400,11 +402,6 @@ class TeachPanel:
         if k is not None:
             self.target.position = (float(self.poses[k, 0]), float(self.poses[k, 1]), 0.35)
         self.target.visible = k is not None
-
-
-def _identity(n: int) -> np.ndarray:
-    """(n, 4) float32 identity quaternions (wxyz)."""
-    return np.tile(np.array([1, 0, 0, 0], np.float32), (n, 1))
 
 
 def _message(exc: BaseException) -> str:

@@ -15,7 +15,7 @@ const COLOR_SCALE_MIN = 1.0; // values within +-1 are drawn on a scale of 1, as 
 
 const two = (v) => (Math.abs(v) < 0.005 ? 0 : v).toFixed(2); // no "-0.00" for the 1e-7 starts
 const state = {
-  task: null, tasks: [], views: null, eventsKey: "", goalsKey: "", picked: null,
+  task: null, tasks: [], views: null, eventsKey: "", goalsFresh: false, picked: null,
   waiting: false, // the message says we wait for the server: clear it once it answers
 };
 const LOADING = "Loading the stored views (a new database lays them out first, about 10 s)…";
@@ -202,7 +202,7 @@ async function refreshEvents() {
   $("events").replaceChildren(...rows);
   $("signals-hint").textContent = total > events.length
     ? `the newest ${events.length} of ${total}` : `${total} in all, newest first`;
-  state.goalsKey = ""; // values changed: the goal views may have too
+  state.goalsFresh = false; // a new signal: the values, and so the goal views, may have changed
 }
 
 async function refreshGoals() {
@@ -211,10 +211,9 @@ async function refreshGoals() {
     box.replaceChildren();
     return;
   }
+  if (state.goalsFresh) return; // values change only by a signal, which refreshEvents sees
   const goals = await api(`/api/tasks/${encodeURIComponent(state.task)}/goal-views?limit=3`);
-  const key = `${state.task}:` + goals.items.map((g) => `${g.id}=${g.value}`).join(",");
-  if (key === state.goalsKey) return;
-  state.goalsKey = key;
+  state.goalsFresh = true;
   box.replaceChildren(...goals.items.map((g, rank) => {
     const figure = document.createElement("figure");
     figure.dataset.view = g.id;
@@ -279,7 +278,8 @@ function wire() {
   });
   $("task").addEventListener("change", () => {
     state.task = $("task").value || null;
-    state.eventsKey = state.goalsKey = "";
+    state.eventsKey = "";
+    state.goalsFresh = false;
     poll();
   });
   document.addEventListener("keydown", (e) => {
