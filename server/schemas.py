@@ -374,6 +374,14 @@ class TaskCreate(BaseModel):
     name: str = Field(min_length=1, max_length=64, examples=["Room A"])
 
 
+class TaskRename(BaseModel):
+    """``PATCH /api/tasks/{task}``: the task's new name (1 to 64 characters after stripping)."""
+
+    model_config = ConfigDict(extra="forbid", str_strip_whitespace=True)
+
+    name: str = Field(min_length=1, max_length=64, examples=["Room B"])
+
+
 class TaskOut(BaseModel):
     """A task the teacher teaches."""
 

@@ -63,6 +63,7 @@ from storage.repositories import (
     add_teacher_event,
     count_teacher_events,
     create_task,
+    delete_task,
     ensure_task_values,
     get_stored_view,
     get_task_by_name,
@@ -70,6 +71,7 @@ from storage.repositories import (
     list_stored_views,
     list_tasks,
     list_teacher_events,
+    rename_task,
     set_task_values,
     task_values,
 )
@@ -88,6 +90,10 @@ class UnknownTask(LookupError):
 
 class NothingToUndo(RuntimeError):
     """The task has no reward or punishment left to undo."""
+
+
+class TaskRunning(RuntimeError):
+    """The task is driving the robot now (stop it first)."""
 
 
 @dataclass(frozen=True)
@@ -334,6 +340,44 @@ class TeachingService:
             info = TaskInfo(row.id, row.name, row.created_at)
         self._notify()
         return info
+
+    def rename_task(self, name: str, new_name: str) -> TaskInfo:
+        """Rename the task ``name`` (:class:`UnknownTask`; ``ValueError``: a name no task may
+        have; ``DuplicateTask``). Its values and events stay; a running controller goes on
+        under the new name."""
+        with self._lock, transaction(self.sessions) as session:
+            row = get_task_by_name(session=session, name=name)
+            if row is None:
+                raise UnknownTask(f"no task named {name!r}")
+            rename_task(session=session, task=row, name=new_name)
+            info = TaskInfo(row.id, row.name, row.created_at)
+            controller = self.controller
+            if controller is not None and controller.task.id == info.id:
+                controller.task = info  # one rebinding, read whole by the sim thread
+        self._notify()
+        return info
+
+    def delete_task(self, name: str) -> None:
+        """Delete the task ``name`` and its values, if it was never taught
+        (:class:`UnknownTask`; :class:`TaskRunning` while it drives the robot;
+        ``TaskHasEvents`` once it has a teacher event)."""
+        with self._lock, transaction(self.sessions) as session:
+            row = get_task_by_name(session=session, name=name)
+            if row is None:
+                raise UnknownTask(f"no task named {name!r}")
+            if self.running_task() == row.name:
+                raise TaskRunning(f"task {row.name!r} is driving the robot: stop it first")
+            task_id = row.id
+            delete_task(session=session, task=row)
+        self._values.pop(task_id, None)
+        self._notify()
+
+    def running_task(self) -> str | None:
+        """The name of the task whose controller drives the live robot now, or None."""
+        controller = self.controller
+        if self.live is None or controller is None or self.live.snapshot().mode != MODE:
+            return None
+        return controller.task.name
 
     def values_of(self, task_id: int) -> np.ndarray:
         """(V,) the task's values (read-only; no lock, safe on the simulation thread)."""

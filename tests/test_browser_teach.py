@@ -114,7 +114,8 @@ def test_the_teaching_dashboard_teaches_with_keys_and_refuses_a_bad_size(
     running_app, tmp_path: Path
 ) -> None:
     """``/teach``: the plan's squares, the signals table and the goal views follow the
-    values; a key press rewards; a size the API refuses shows its reason and stores nothing."""
+    values; a key press rewards; a size the API refuses shows its reason and stores nothing;
+    a taught task is not deleted, a typo is, and a rename keeps the signals."""
     from playwright.sync_api import expect
 
     url, app = running_app
@@ -171,14 +172,32 @@ def test_the_teaching_dashboard_teaches_with_keys_and_refuses_a_bad_size(
         expect(page.locator("#message")).to_contain_text("Stopped Lab: the robot is in manual mode")
         expect(page.locator("#plan-views rect.target")).to_have_count(0, timeout=10_000)
         expect(page.locator("#plan-views rect.feasible")).to_have_count(0)
+
+        page.click("#delete")  # a taught task stays: its signals are an append-only log
+        expect(page.locator("#message")).to_contain_text("an append-only log")
+        page.fill("#new-task", "Lba")  # a typo, deleted before it is taught
+        page.click("#create")
+        expect(page.locator("#task")).to_have_value("Lba")
+        expect(page.locator("#events tr")).to_have_count(0, timeout=10_000)
+        page.click("#delete")
+        expect(page.locator("#message")).to_have_text("Deleted task Lba.")
+        expect(page.locator("#task option")).to_have_text(["Lab"])
         if update:
             page.fill("#size", "2")
             page.locator("body").press("r")
             expect(page.locator("#events tr")).to_have_count(3, timeout=30_000)
+            expect(square).to_have_attribute("data-value", re.compile(r"^1\.8"), timeout=10_000)
             page.screenshot(path=str(DOCS_DASHBOARD))
             return
-    assert [e["kind"] for e in _events(url, "Lab")] == ["reward", "undo"]
-    assert _value_of_view_0(url, "Lab") == pytest.approx(before, abs=1e-9)
+
+        page.fill("#new-task", "The Lab")
+        page.click("#rename")
+        expect(page.locator("#message")).to_contain_text("Renamed Lab to The Lab")
+        expect(page.locator("#task option")).to_have_text(["The Lab"])
+        expect(page.locator("#events tr")).to_have_count(2, timeout=10_000)
+    assert [t["name"] for t in httpx.get(f"{url}/api/tasks").json()] == ["The Lab"]
+    assert [e["kind"] for e in _events(url, "The Lab")] == ["reward", "undo"]
+    assert _value_of_view_0(url, "The Lab") == pytest.approx(before, abs=1e-9)
 
 
 def _events(url: str, task: str) -> list[dict]:

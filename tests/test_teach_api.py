@@ -136,6 +136,105 @@ def test_a_task_name_with_url_characters_is_taught_through_its_escaped_path(
     assert values_of(client, name)[3] > 0.5
 
 
+def _value_rows(client: TestClient, task_id: int) -> int:
+    from sqlalchemy import func, select
+
+    from storage.models import ViewValue
+
+    with transaction(teaching_of(client).sessions) as session:
+        query = select(func.count()).select_from(ViewValue).where(ViewValue.task_id == task_id)
+        return int(session.scalar(query))
+
+
+def test_a_rename_keeps_the_values_and_the_events(task_client: TestClient) -> None:
+    teaching_of(task_client).controller = StubFields([2], [2])
+    event = task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": 2.0}).json()
+    teaching_of(task_client).controller = None  # the stub stood in for the signal only
+    before = values_of(task_client)
+    response = task_client.patch(f"/api/tasks/{URL_TASK}", json={"name": " Room  B "})
+    assert response.status_code == 200
+    assert response.json()["name"] == "Room  B" and response.json()["running"] is False
+    assert [t["name"] for t in task_client.get("/api/tasks").json()] == ["Room  B"]
+    np.testing.assert_array_equal(values_of(task_client, "Room  B"), before)
+    moved = events_of(task_client, "Room%20%20B")
+    assert [e["id"] for e in moved] == [event["id"]] and moved[0]["task"] == "Room  B"
+    assert task_client.get(f"/api/tasks/{URL_TASK}/events").status_code == 404
+    same = task_client.patch("/api/tasks/Room%20%20B", json={"name": "Room  B"})
+    assert same.status_code == 200 and same.json()["id"] == response.json()["id"]
+
+
+@pytest.mark.parametrize(
+    ("body", "status", "detail"),
+    [
+        ({"name": "Lab"}, 409, "a task named 'Lab' already exists"),
+        ({"name": "  "}, 422, "body.name:"),
+        ({"name": "a/b"}, 422, "name: a task name must not hold '/'"),
+        ({"name": "x" * 65}, 422, "body.name:"),
+        ({"name": "B", "extra": 1}, 422, "body.extra:"),
+    ],
+)
+def test_a_refused_rename_changes_nothing(
+    task_client: TestClient, body: dict, status: int, detail: str
+) -> None:
+    assert task_client.post("/api/tasks", json={"name": "Lab"}).status_code == 201
+    response = task_client.patch(f"/api/tasks/{URL_TASK}", json=body)
+    assert response.status_code == status
+    assert response.json()["detail"].startswith(detail)
+    assert [t["name"] for t in task_client.get("/api/tasks").json()] == [TASK, "Lab"]
+
+
+def test_renaming_an_unknown_task_is_404(client: TestClient) -> None:
+    response = client.patch("/api/tasks/nobody", json={"name": "B"})
+    assert response.status_code == 404 and "no task named 'nobody'" in response.json()["detail"]
+    assert client.get("/api/tasks").json() == []
+
+
+def test_a_task_never_taught_is_deleted_with_its_values(task_client: TestClient) -> None:
+    task_id = task_client.get("/api/tasks").json()[0]["id"]
+    assert _value_rows(task_client, task_id) == 43
+    response = task_client.delete(f"/api/tasks/{URL_TASK}")
+    assert response.status_code == 204 and response.content == b""
+    assert task_client.get("/api/tasks").json() == []
+    assert _value_rows(task_client, task_id) == 0
+    views = task_client.get("/api/views").json()["items"]
+    assert all(TASK not in item["values"] for item in views)
+    assert task_client.delete(f"/api/tasks/{URL_TASK}").status_code == 404
+    again = task_client.post("/api/tasks", json={"name": TASK})  # the name is free again
+    assert again.status_code == 201
+    assert _value_rows(task_client, again.json()["id"]) == 43
+
+
+def test_a_taught_task_is_not_deleted(task_client: TestClient) -> None:
+    teaching_of(task_client).controller = StubFields([1], [1])
+    task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": 1.0})
+    task_client.post(f"/api/teach/{URL_TASK}/undo")  # undone, but still in the log
+    values = values_of(task_client)
+    response = task_client.delete(f"/api/tasks/{URL_TASK}")
+    assert response.status_code == 409
+    assert response.json()["detail"] == (
+        "task 'Room A' has 2 teacher events, an append-only log that is never deleted; "
+        "rename the task instead"
+    )
+    assert [e["kind"] for e in events_of(task_client)] == ["reward", "undo"]
+    np.testing.assert_array_equal(values_of(task_client), values)
+
+
+def test_the_running_task_is_not_deleted_and_is_renamed_running(
+    task_client: TestClient,
+) -> None:
+    teaching, live, _, controller = _started_controller(task_client)
+    response = task_client.delete(f"/api/tasks/{URL_TASK}")
+    assert response.status_code == 409
+    assert response.json()["detail"] == "task 'Room A' is driving the robot: stop it first"
+    renamed = task_client.patch(f"/api/tasks/{URL_TASK}", json={"name": "Room B"})
+    assert renamed.status_code == 200 and renamed.json()["running"] is True
+    assert teaching.controller is controller and controller.task.name == "Room B"
+    assert [t["running"] for t in task_client.get("/api/tasks").json()] == [True]
+    assert task_client.post("/api/teach/Room%20B/stop").status_code == 200
+    live.step_once()
+    assert task_client.delete("/api/tasks/Room%20B").status_code == 204
+
+
 # ---------------------------------------------------------------- reward error paths
 
 

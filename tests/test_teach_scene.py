@@ -151,6 +151,27 @@ def test_create_a_task_and_reward_recolours_its_squares(scene: SceneAdapter) -> 
     assert "Nothing undone" in panel.status.content
 
 
+def test_a_rename_or_delete_through_the_api_lays_the_folder_out_again(scene: SceneAdapter) -> None:
+    """The dashboard renames and deletes tasks; the scene's dropdown and squares follow."""
+    panel = scene.wait_teach()
+    for name in ("Room A", "Lab"):
+        panel.new_task.value = name
+        press(panel.create)
+    panel.task.value = "Lab"
+    panel.teaching.controller = StubFields([2], [2])
+    press(panel.reward)  # Lab is taught: view 2's Lab square turns green
+    panel.teaching.controller = None
+    panel.teaching.rename_task("Lab", "The Lab")
+    assert panel.task.options == ("Room A", "The Lab")
+    n_views = len(panel.view_ids)
+    colors = np.asarray(panel.squares.batched_colors).reshape(n_views, 2, 3)
+    assert colors[2, 1, 1] > colors[2, 1, 0]  # the renamed task keeps its values
+    panel.teaching.delete_task("Room A")
+    assert panel.task.options == ("The Lab",) and panel.task.value == "The Lab"
+    colors = np.asarray(panel.squares.batched_colors).reshape(n_views, 1, 3)
+    assert colors[2, 0, 1] > colors[2, 0, 0]
+
+
 def test_start_and_stop_drive_the_live_robot(scene: SceneAdapter) -> None:
     panel = scene.wait_teach()
     panel.new_task.value = "Room B"

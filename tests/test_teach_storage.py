@@ -10,10 +10,12 @@ from sqlalchemy.orm import Session
 from storage.models import PANORAMA_SHAPE
 from storage.repositories import (
     DuplicateTask,
+    TaskHasEvents,
     add_stored_views,
     add_teacher_event,
     count_teacher_events,
     create_task,
+    delete_task,
     ensure_task_values,
     get_or_create_map,
     get_task_by_name,
@@ -21,6 +23,7 @@ from storage.repositories import (
     list_stored_views,
     list_tasks,
     list_teacher_events,
+    rename_task,
     set_task_values,
     task_values,
 )
@@ -113,3 +116,46 @@ def test_the_last_undoable_event_skips_undone_ones(db_session: Session) -> None:
         add("applause")
     with pytest.raises(IntegrityError), db_session.begin_nested():
         add("undo", reverts=first)  # an event is undone once
+
+
+def test_a_renamed_task_keeps_its_values_and_events(db_session: Session) -> None:
+    view_ids = _views(db_session)
+    task = create_task(session=db_session, name="Room A")
+    create_task(session=db_session, name="Lab")
+    ensure_task_values(session=db_session, task_id=task.id, view_ids=view_ids,
+                       initial=np.array([1.0, 2.0, 3.0, 4.0]))  # fmt: skip
+    add_teacher_event(session=db_session, task_id=task.id, step=1, signal=1.0, kind="reward",
+                      view_ids=view_ids[:1], values_before=[0.0], values_after=[1.0])  # fmt: skip
+    with pytest.raises(DuplicateTask, match="'Lab' already exists"):
+        rename_task(session=db_session, task=task, name=" Lab")
+    with pytest.raises(ValueError, match="must not hold '/'"):
+        rename_task(session=db_session, task=task, name="A/B")
+    assert task.name == "Room A"
+    rename_task(session=db_session, task=task, name=" Room B ")
+    db_session.expire_all()
+    assert get_task_by_name(session=db_session, name="Room A") is None
+    renamed = get_task_by_name(session=db_session, name="Room B")
+    assert renamed is not None and renamed.id == task.id
+    got = task_values(session=db_session, task_id=task.id, view_ids=view_ids)
+    np.testing.assert_array_equal(got, [1.0, 2.0, 3.0, 4.0])
+    assert count_teacher_events(session=db_session, task_id=task.id) == 1
+    assert [t.name for t in list_tasks(session=db_session)] == ["Room B", "Lab"]
+
+
+def test_only_a_task_never_taught_is_deleted(db_session: Session) -> None:
+    view_ids = _views(db_session)
+    taught = create_task(session=db_session, name="Room A")
+    typo = create_task(session=db_session, name="Rom A")
+    for task in (taught, typo):
+        ensure_task_values(session=db_session, task_id=task.id, view_ids=view_ids,
+                           initial=np.zeros(4))  # fmt: skip
+    add_teacher_event(session=db_session, task_id=taught.id, step=1, signal=1.0, kind="reward",
+                      view_ids=view_ids[:1], values_before=[0.0], values_after=[1.0])  # fmt: skip
+    with pytest.raises(TaskHasEvents, match="has 1 teacher event, an append-only log"):
+        delete_task(session=db_session, task=taught)
+    typo_id = typo.id
+    delete_task(session=db_session, task=typo)
+    assert [t.name for t in list_tasks(session=db_session)] == ["Room A"]
+    assert len(task_values(session=db_session, task_id=taught.id, view_ids=view_ids)) == 4
+    left = task_values(session=db_session, task_id=typo_id, view_ids=view_ids)
+    assert np.isnan(left).all()  # no value rows are left for the deleted task

@@ -1,6 +1,9 @@
 """Teaching by reward and punishment: tasks, teacher signals, the view database.
 
-- ``GET /api/tasks``, ``POST /api/tasks {"name"}`` (409 taken, 422 empty).
+- ``GET /api/tasks``, ``POST /api/tasks {"name"}`` (409 taken, 422 empty);
+  ``PATCH /api/tasks/{task} {"name"}`` renames (the same errors); ``DELETE
+  /api/tasks/{task}`` deletes a task never taught (409 once it has an event, or while it
+  drives the robot).
 - ``POST /api/teach/{task}/reward {"value"}`` and ``/punish {"value"}``: the signal's size,
   a finite number from 0 to 10 (a punishment applies ``-value``); otherwise 422 and
   nothing is stored. ``/undo`` (409 when nothing is left to undo), ``/start``, ``/stop``.
@@ -28,6 +31,7 @@ from server.schemas import (
     StoredViewOut,
     TaskCreate,
     TaskOut,
+    TaskRename,
     TeacherEventOut,
     TeacherSignalIn,
     TeachRunOut,
@@ -38,11 +42,12 @@ from server.teaching import (
     MODE,
     NothingToUndo,
     TaskInfo,
+    TaskRunning,
     TeacherSignal,
     TeachingService,
     UnknownTask,
 )
-from storage.repositories import DuplicateTask
+from storage.repositories import DuplicateTask, TaskHasEvents
 
 tasks_router = APIRouter(prefix="/api/tasks", tags=["tasks"])
 teach_router = APIRouter(prefix="/api/teach", tags=["teach"])
@@ -73,23 +78,13 @@ def _event_out(event: TeacherSignal) -> TeacherEventOut:
     return TeacherEventOut.model_validate(event, from_attributes=True)
 
 
-def _running_task(teaching: TeachingService) -> str | None:
-    if teaching.live is None:
-        return None
-    state = teaching.live.snapshot()
-    controller = teaching.controller
-    if state.mode != MODE or controller is None:
-        return None
-    return controller.task.name
-
-
 # ---------------------------------------------------------------- tasks
 
 
 @tasks_router.get("", response_model=list[TaskOut])
 def list_tasks(teaching: TeachingDep) -> list[TaskOut]:
     """Every task, oldest first."""
-    running = _running_task(teaching)
+    running = teaching.running_task()
     return [TaskOut(id=t.id, name=t.name, created_at=t.created_at, running=t.name == running)
             for t in teaching.list_tasks()]  # fmt: skip
 
@@ -104,6 +99,36 @@ def create_task(body: TaskCreate, teaching: TeachingDep) -> TaskOut:
     except ValueError as error:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, f"name: {error}") from None
     return TaskOut(id=task.id, name=task.name, created_at=task.created_at, running=False)
+
+
+@tasks_router.patch("/{task}", response_model=TaskOut)
+def rename_task(task: TaskName, body: TaskRename, teaching: TeachingDep) -> TaskOut:
+    """Rename a task (409 when another task has the name, 422 for a name no task may have).
+    Its values and events stay; a running task goes on under the new name."""
+    try:
+        info = teaching.rename_task(task, body.name)
+    except UnknownTask as error:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, str(error)) from None
+    except DuplicateTask as error:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
+    except ValueError as error:
+        raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, f"name: {error}") from None
+    return TaskOut(id=info.id, name=info.name, created_at=info.created_at,
+                   running=teaching.running_task() == info.name)  # fmt: skip
+
+
+@tasks_router.delete("/{task}", status_code=status.HTTP_204_NO_CONTENT)
+def delete_task(task: TaskName, teaching: TeachingDep) -> Response:
+    """Delete a task that was never taught (one created by mistake) and its values: 409
+    once it has a teacher event (the events are an append-only log; rename it instead) or
+    while it drives the robot."""
+    try:
+        teaching.delete_task(task)
+    except UnknownTask as error:
+        raise HTTPException(status.HTTP_404_NOT_FOUND, str(error)) from None
+    except (TaskHasEvents, TaskRunning) as error:
+        raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
+    return Response(status_code=status.HTTP_204_NO_CONTENT)
 
 
 @tasks_router.get("/{task}/goal-views", response_model=GoalViewsOut)

@@ -44,10 +44,12 @@ from storage.repositories.jobs import (
 from storage.repositories.maps import get_or_create_map, map_digest
 from storage.repositories.teach import (
     DuplicateTask,
+    TaskHasEvents,
     add_stored_views,
     add_teacher_event,
     count_teacher_events,
     create_task,
+    delete_task,
     ensure_task_values,
     get_stored_view,
     get_task_by_name,
@@ -55,6 +57,7 @@ from storage.repositories.teach import (
     list_stored_views,
     list_tasks,
     list_teacher_events,
+    rename_task,
     set_task_values,
     task_values,
 )
@@ -98,10 +101,12 @@ __all__ = [
     "runs_with_status",
     # teaching
     "DuplicateTask",
+    "TaskHasEvents",
     "add_stored_views",
     "add_teacher_event",
     "count_teacher_events",
     "create_task",
+    "delete_task",
     "ensure_task_values",
     "get_stored_view",
     "get_task_by_name",
@@ -109,6 +114,7 @@ __all__ = [
     "list_stored_views",
     "list_teacher_events",
     "list_tasks",
+    "rename_task",
     "set_task_values",
     "task_values",
 ]

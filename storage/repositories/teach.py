@@ -12,7 +12,7 @@ import json
 from collections.abc import Sequence
 
 import numpy as np
-from sqlalchemy import func, select
+from sqlalchemy import delete, func, select
 from sqlalchemy.exc import IntegrityError
 from sqlalchemy.orm import Session
 
@@ -34,20 +34,18 @@ class DuplicateTask(ValueError):
     """A task with this name already exists."""
 
 
+class TaskHasEvents(RuntimeError):
+    """The task has teacher events, which are an append-only log: it cannot be deleted."""
+
+
 def create_task(*, session: Session, name: str) -> TeachTask:
-    """A new task named ``name`` (stripped; 1..64 characters, no ``/`` and no control
-    characters: the name is a path segment of the API, ``/api/teach/{task}/reward``, and a
-    ``/`` there, even escaped as ``%2F``, splits it).
+    """A new task named ``name`` (stripped; see :func:`checked_task_name`).
 
     Raises:
         ValueError: an empty or too long name, or one with a ``/`` or a control character.
         DuplicateTask: the name is taken.
     """
-    name = name.strip()
-    if not 1 <= len(name) <= MAX_TASK_NAME:
-        raise ValueError(f"a task name must have 1 to {MAX_TASK_NAME} characters, got {name!r}")
-    if not _path_safe(name):
-        raise ValueError(f"a task name must not hold '/' or control characters, got {name!r}")
+    name = checked_task_name(name)
     if get_task_by_name(session=session, name=name) is not None:
         raise DuplicateTask(f"a task named {name!r} already exists")
     row = TeachTask(name=name)
@@ -57,6 +55,63 @@ def create_task(*, session: Session, name: str) -> TeachTask:
     except IntegrityError:
         raise DuplicateTask(f"a task named {name!r} already exists") from None
     return row
+
+
+def checked_task_name(name: str) -> str:
+    """``name`` stripped, if a task may have it: 1..64 characters, no ``/`` and no control
+    characters (the name is a path segment of the API, ``/api/teach/{task}/reward``, and a
+    ``/`` there, even escaped as ``%2F``, splits it).
+
+    Raises:
+        ValueError: saying which rule the name breaks.
+    """
+    name = name.strip()
+    if not 1 <= len(name) <= MAX_TASK_NAME:
+        raise ValueError(f"a task name must have 1 to {MAX_TASK_NAME} characters, got {name!r}")
+    if not _path_safe(name):
+        raise ValueError(f"a task name must not hold '/' or control characters, got {name!r}")
+    return name
+
+
+def rename_task(*, session: Session, task: TeachTask, name: str) -> TeachTask:
+    """Give ``task`` the name ``name`` (stripped; see :func:`checked_task_name`). Its values
+    and events refer to it by id and stay as they are. Renaming a task to its own name
+    changes nothing.
+
+    Raises:
+        ValueError: a name no task may have.
+        DuplicateTask: another task has the name.
+    """
+    name = checked_task_name(name)
+    if name == task.name:
+        return task
+    if get_task_by_name(session=session, name=name) is not None:
+        raise DuplicateTask(f"a task named {name!r} already exists")
+    try:
+        with session.begin_nested():
+            task.name = name
+            session.flush()
+    except IntegrityError:
+        raise DuplicateTask(f"a task named {name!r} already exists") from None
+    return task
+
+
+def delete_task(*, session: Session, task: TeachTask) -> None:
+    """Delete ``task`` and its values -- only while it has no teacher event (a task created
+    by mistake): the events are an append-only log, never deleted.
+
+    Raises:
+        TaskHasEvents: the task has been taught.
+    """
+    events = count_teacher_events(session=session, task_id=task.id)
+    if events:
+        raise TaskHasEvents(
+            f"task {task.name!r} has {events} teacher event{'s' if events != 1 else ''}, an "
+            "append-only log that is never deleted; rename the task instead"
+        )
+    session.execute(delete(ViewValue).where(ViewValue.task_id == task.id))
+    session.delete(task)
+    session.flush()
 
 
 def get_task_by_name(*, session: Session, name: str) -> TeachTask | None:

@@ -1,7 +1,8 @@
 // The teaching dashboard: the stored views on the floor plan coloured by the chosen task's
 // values (the paper's Figure 4), the views that task values most, and its teacher signals.
 // Reads GET /api/map once, then polls /api/views, /api/robot and /api/tasks; teaches with
-// POST /api/teach/{task}/reward|punish|undo|start|stop and creates tasks with POST /api/tasks.
+// POST /api/teach/{task}/reward|punish|undo|start|stop; creates tasks with POST /api/tasks,
+// renames them with PATCH and deletes one never taught with DELETE /api/tasks/{task}.
 // Helpers ($, svg, api, post, say) are in common.js.
 "use strict";
 
@@ -169,7 +170,9 @@ function renderTasks(tasks) {
   if (state.task) select.value = state.task;
   const running = tasks.find((t) => t.running);
   $("running").textContent = running ? `the robot is learning ${running.name}` : "not running";
-  for (const id of ["start", "stop", "reward", "punish", "undo"]) $(id).disabled = !state.task;
+  for (const id of ["start", "stop", "delete", "rename", "reward", "punish", "undo"]) {
+    $(id).disabled = !state.task;
+  }
 }
 
 async function refreshEvents() {
@@ -268,11 +271,50 @@ async function createTask() {
   await poll();
 }
 
+async function renameTask() {
+  if (!state.task) return say("Create a task first.", true);
+  const name = $("new-task").value.trim();
+  if (!name) return say("Type the task's new name in the name field first.", true);
+  try {
+    const task = await api(`/api/tasks/${encodeURIComponent(state.task)}`, {
+      method: "PATCH",
+      headers: { "Content-Type": "application/json" },
+      body: JSON.stringify({ name }),
+    });
+    say(`Renamed ${state.task} to ${task.name}; its values and signals stay.`);
+    state.task = task.name;
+    state.eventsKey = "";
+    state.goalsFresh = false;
+    $("new-task").value = "";
+  } catch (error) {
+    say(error.message, true);
+  }
+  await poll();
+}
+
+async function deleteTask() {
+  // No confirmation: only a task never taught can be deleted, so no signal is ever lost.
+  if (!state.task) return say("Create a task first.", true);
+  const name = state.task;
+  try {
+    await api(`/api/tasks/${encodeURIComponent(name)}`, { method: "DELETE" });
+    say(`Deleted task ${name}.`);
+    state.task = null;
+    state.eventsKey = "";
+    state.goalsFresh = false;
+  } catch (error) {
+    say(error.message, true);
+  }
+  await poll();
+}
+
 function wire() {
   for (const kind of ["reward", "punish", "undo", "start", "stop"]) {
     $(kind).addEventListener("click", () => act(kind));
   }
   $("create").addEventListener("click", createTask);
+  $("rename").addEventListener("click", renameTask);
+  $("delete").addEventListener("click", deleteTask);
   $("new-task").addEventListener("keydown", (e) => {
     if (e.key === "Enter") createTask();
   });
