@@ -294,7 +294,7 @@ class TeachingService:
         self.world = world
         self.live = live
         self.config = config or TeachConfig()
-        self._lock = threading.RLock()  # serialises signals, undo and task creation
+        self._lock = threading.RLock()  # serialises signals, undo, task creation, renames, deletes
         self._build_lock = threading.Lock()
         self._views: ViewDatabase | None = None
         self._values: dict[int, np.ndarray] = {}  # task id -> (V,) read-only, replaced
@@ -430,11 +430,12 @@ class TeachingService:
         """One TD step (see the module docstring); values and event in one transaction."""
         if not math.isfinite(reward):
             raise ValueError(f"value must be a finite number, got {reward}")
-        task = self.task(name)
+        self.task(name)  # an unknown task is refused before waiting for the fields
         views = self.views()
         active, next_active, terminal = self.active_fields()  # may wait on the sim thread
         step = self._step()
         with self._lock:
+            task = self.task(name)  # again, under the lock: renamed or deleted meanwhile?
             values = np.array(self.values_of(task.id), dtype=np.float64)
             changed = np.unique(active)
             before = values[changed].copy()
@@ -460,10 +461,10 @@ class TeachingService:
         The undo is itself an event (kind ``undo``, signal 0, ``reverts_event_id``).
         Raises :class:`NothingToUndo` when there is none.
         """
-        task = self.task(name)
         views = self.views()
         step = self._step()
         with self._lock:
+            task = self.task(name)  # under the lock, which a rename or a delete holds
             with transaction(self.sessions) as session:
                 last = last_undoable_event(session=session, task_id=task.id)
                 if last is None:

@@ -219,6 +219,32 @@ def test_a_taught_task_is_not_deleted(task_client: TestClient) -> None:
     np.testing.assert_array_equal(values_of(task_client), values)
 
 
+class DeletingFields(StubFields):
+    """Deletes the task while the signal waits for the robot's fields (another request's
+    delete, landing at the worst moment)."""
+
+    def __init__(self, teaching: TeachingService, task: str) -> None:
+        super().__init__([1], [1])
+        self.teaching, self.task_name = teaching, task
+
+    def fields(self) -> tuple[np.ndarray, np.ndarray, bool]:
+        self.teaching.controller = None
+        self.teaching.delete_task(self.task_name)
+        return super().fields()
+
+
+def test_a_signal_for_a_task_deleted_meanwhile_is_404_and_stores_nothing(
+    task_client: TestClient,
+) -> None:
+    teaching = teaching_of(task_client)
+    task_id = task_client.get("/api/tasks").json()[0]["id"]
+    teaching.controller = DeletingFields(teaching, TASK)
+    response = task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": 1.0})
+    assert response.status_code == 404 and "no task named 'Room A'" in response.json()["detail"]
+    assert task_client.get("/api/tasks").json() == []
+    assert _value_rows(task_client, task_id) == 0  # not re-created for the deleted task
+
+
 def test_the_running_task_is_not_deleted_and_is_renamed_running(
     task_client: TestClient,
 ) -> None:

@@ -17,6 +17,8 @@ its event are committed together, and the scene is recoloured after the commit.
 
 from __future__ import annotations
 
+from collections.abc import Iterator
+from contextlib import contextmanager
 from typing import Annotated
 
 import cv2
@@ -67,11 +69,19 @@ TeachingDep = Annotated[TeachingService, Depends(get_teaching)]
 TaskName = Annotated[str, Path(description="the task's name")]
 
 
-def _task_or_404(teaching: TeachingService, name: str) -> TaskInfo:
+@contextmanager
+def _unknown_task_is_404() -> Iterator[None]:
+    """:class:`UnknownTask` raised inside becomes a 404 (also when a task is renamed or
+    deleted by another request while this one waits)."""
     try:
-        return teaching.task(name)
+        yield
     except UnknownTask as error:
         raise HTTPException(status.HTTP_404_NOT_FOUND, str(error)) from None
+
+
+def _task_or_404(teaching: TeachingService, name: str) -> TaskInfo:
+    with _unknown_task_is_404():
+        return teaching.task(name)
 
 
 def _event_out(event: TeacherSignal) -> TeacherEventOut:
@@ -106,9 +116,8 @@ def rename_task(task: TaskName, body: TaskRename, teaching: TeachingDep) -> Task
     """Rename a task (409 when another task has the name, 422 for a name no task may have).
     Its values and events stay; a running task goes on under the new name."""
     try:
-        info = teaching.rename_task(task, body.name)
-    except UnknownTask as error:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, str(error)) from None
+        with _unknown_task_is_404():
+            info = teaching.rename_task(task, body.name)
     except DuplicateTask as error:
         raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
     except ValueError as error:
@@ -123,9 +132,8 @@ def delete_task(task: TaskName, teaching: TeachingDep) -> Response:
     once it has a teacher event (the events are an append-only log; rename it instead) or
     while it drives the robot."""
     try:
-        teaching.delete_task(task)
-    except UnknownTask as error:
-        raise HTTPException(status.HTTP_404_NOT_FOUND, str(error)) from None
+        with _unknown_task_is_404():
+            teaching.delete_task(task)
     except (TaskHasEvents, TaskRunning) as error:
         raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
     return Response(status_code=status.HTTP_204_NO_CONTENT)
@@ -167,8 +175,8 @@ async def reward_task(
     task: TaskName, body: TeacherSignalIn, teaching: TeachingDep
 ) -> TeacherEventOut:
     """Reward the robot's last move by ``value`` (TD step over its active views)."""
-    _task_or_404(teaching, task)
-    return _event_out(await run_in_threadpool(teaching.reward, task, body.value))
+    with _unknown_task_is_404():
+        return _event_out(await run_in_threadpool(teaching.reward, task, body.value))
 
 
 @teach_router.post("/{task}/punish", response_model=TeacherEventOut)
@@ -176,16 +184,16 @@ async def punish_task(
     task: TaskName, body: TeacherSignalIn, teaching: TeachingDep
 ) -> TeacherEventOut:
     """Punish the robot's last move by ``value`` (a reward of ``-value``)."""
-    _task_or_404(teaching, task)
-    return _event_out(await run_in_threadpool(teaching.punish, task, body.value))
+    with _unknown_task_is_404():
+        return _event_out(await run_in_threadpool(teaching.punish, task, body.value))
 
 
 @teach_router.post("/{task}/undo", response_model=TeacherEventOut)
 def undo_signal(task: TaskName, teaching: TeachingDep) -> TeacherEventOut:
     """Reverse the task's newest reward or punishment not undone yet (a new event)."""
-    _task_or_404(teaching, task)
     try:
-        return _event_out(teaching.undo(task))
+        with _unknown_task_is_404():
+            return _event_out(teaching.undo(task))
     except NothingToUndo as error:
         raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
 
