@@ -389,11 +389,13 @@ class TeachingService:
 
     def all_values(self) -> dict[str, np.ndarray]:
         """Task name -> (V,) values, tasks oldest first."""
-        return {t.name: self.values_of(t.id) for t in self.list_tasks()}
+        with self._lock:  # a task deleted meanwhile would get its values again
+            return {t.name: self.values_of(t.id) for t in self.list_tasks()}
 
     def goal_views(self, name: str, limit: int = 3) -> list[tuple[int, float]]:
         """The ``limit`` views with the highest values of the task: what its goal looks like."""
-        values = self.values_of(self.task(name).id)
+        with self._lock:
+            values = self.values_of(self.task(name).id)
         order = np.argsort(-values, kind="stable")[:limit]
         ids = self.views().ids
         return [(int(ids[k]), float(values[k])) for k in order]
