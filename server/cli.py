@@ -233,6 +233,7 @@ def _serve(args: argparse.Namespace) -> int:
 
     _world(args)  # a bad map fails here, before anything starts
     _checked_engine(args.db).dispose()  # so does a database that cannot be reached
+    _check_listen(args.host, args.port)  # and an address in use, or not of this machine
     settings = Settings(host=args.host, port=args.port, db_url=args.db, map_path=args.map,
                         seed=args.seed, rate_hz=args.rate, scene_fps=args.scene_fps,
                         viser=not args.no_viser)  # fmt: skip
@@ -243,6 +244,30 @@ def _serve(args: argparse.Namespace) -> int:
           f"{base}/docs)", file=sys.stderr)  # fmt: skip
     uvicorn.run(app, host=args.host, port=args.port, timeout_graceful_shutdown=3)
     return 0
+
+
+def _check_listen(host: str, port: int) -> None:
+    """Raise a :class:`CliError` where the server could not listen on ``host:port``: the
+    port is taken (another ``pavlov serve``?) or ``host`` is no address of this machine.
+    Without this check the app built its view database and started its simulation first,
+    and then uvicorn stopped with its own one-line error."""
+    import errno
+    import socket
+
+    try:
+        family, kind, proto, _, address = socket.getaddrinfo(
+            host, port, type=socket.SOCK_STREAM, flags=socket.AI_PASSIVE
+        )[0]
+    except socket.gaierror as error:
+        raise CliError(f"--host {host}: not a name or address here ({error.strerror})") from None
+    with socket.socket(family, kind, proto) as sock:
+        sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)  # as uvicorn binds
+        try:
+            sock.bind(address)
+        except OSError as error:
+            hint = " (another pavlov serve? pick another --port)" if (
+                error.errno == errno.EADDRINUSE) else ""  # fmt: skip
+            raise CliError(f"cannot listen on {host}:{port}: {error.strerror}{hint}") from None
 
 
 def _db_upgrade(args: argparse.Namespace) -> int:

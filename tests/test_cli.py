@@ -80,6 +80,32 @@ def test_serve_with_a_bad_map_exits_2_naming_the_field(bad_map: Path) -> None:
     )
 
 
+def test_serve_on_a_port_in_use_exits_2_before_starting(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    """Before, the app built its view database and ran its simulation, then uvicorn quit."""
+    import socket
+
+    db = tmp_path / "p.sqlite"
+    with socket.socket() as taken:
+        taken.bind(("127.0.0.1", 0))
+        taken.listen()
+        port = taken.getsockname()[1]
+        assert main(["serve", "--port", str(port), "--db", f"sqlite:///{db}"]) == 2
+    err = capsys.readouterr().err
+    assert err == (f"pavlov: cannot listen on 127.0.0.1:{port}: Address already in use "
+                   "(another pavlov serve? pick another --port)\n")  # fmt: skip
+    assert "Uvicorn" not in err and "views" not in err
+
+
+def test_serve_on_a_host_that_is_not_here_exits_2(
+    tmp_path: Path, capsys: pytest.CaptureFixture
+) -> None:
+    db = f"sqlite:///{tmp_path / 'p.sqlite'}"
+    assert main(["serve", "--host", "999.1.1.1", "--port", "8000", "--db", db]) == 2
+    assert capsys.readouterr().err.startswith("pavlov: --host 999.1.1.1: not a name or address")
+
+
 @pytest.mark.parametrize(
     ("args", "message"),
     [
