@@ -416,11 +416,27 @@ class TeacherEventOut(BaseModel):
     values_after: list[float]
 
 
+class TeachStartIn(BaseModel):
+    """``POST /api/teach/{task}/start``: how much the robot explores at first (optional)."""
+
+    model_config = ConfigDict(extra="forbid")
+
+    epsilon: float | None = Field(
+        default=None, ge=0.0, le=1.0, strict=True, examples=[0.0],
+        description="the chance of passing over each feasible view when choosing a target, "
+        "at first (it decays by 0.95 every 100 decisions): 0 follows the learned values alone "
+        "(what the robot has learned); none: 0.99, the paper's start",
+    )  # fmt: skip
+
+
 class TeachRunOut(BaseModel):
     """``POST /api/teach/{task}/start`` and ``/stop``."""
 
     task: str
     mode: str = Field(description="the live session's mode after the command")
+    epsilon: float | None = Field(
+        default=None, description="the controller's exploration now (None once stopped)"
+    )
 
 
 class StoredViewOut(BaseModel):

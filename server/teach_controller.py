@@ -93,10 +93,17 @@ class _PendingScan:
 class TeachController:
     """Drives the live robot for one task by the epsilon-rejection policy (sim thread only)."""
 
-    def __init__(self, service: TeachingService, task: TaskInfo, rng: np.random.Generator):
+    def __init__(
+        self,
+        service: TeachingService,
+        task: TaskInfo,
+        rng: np.random.Generator,
+        epsilon: float | None = None,
+    ):
         self.service = service
         self.task = task
         self.config = service.config
+        self.epsilon_start = self.config.epsilon if epsilon is None else float(epsilon)
         self.views = service.views()
         self.rng = rng
         self.decisions = 0
@@ -115,9 +122,10 @@ class TeachController:
 
     @property
     def epsilon(self) -> float:
-        """The rejection probability now (decays every ``epoch_decisions`` decisions)."""
+        """The rejection probability now: :attr:`epsilon_start` (the config's, or the one
+        given at the start), times ``decay`` every ``epoch_decisions`` decisions."""
         epochs = self.decisions // self.config.epoch_decisions
-        return self.config.epsilon * self.config.decay**epochs
+        return self.epsilon_start * self.config.decay**epochs
 
     def fields(self) -> tuple[np.ndarray, np.ndarray, bool] | None:
         """``(s, s', terminal)`` of the move a signal judges (see :mod:`server.teaching`),

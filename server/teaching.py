@@ -514,12 +514,17 @@ class TeachingService:
 
     # ------------------------------------------------------------------ driving
 
-    def start(self, name: str, seed: int = 0) -> Future:
-        """Let a new controller drive the live robot for task ``name`` (queued)."""
+    def start(self, name: str, seed: int = 0, epsilon: float | None = None) -> Future:
+        """Let a new controller drive the live robot for task ``name`` (queued), exploring
+        with ``epsilon`` at first (0..1; None: the config's, the paper's 0.99; 0 follows
+        the learned values alone: what the robot has learned)."""
         if self.live is None:
             raise RuntimeError("no live session")
+        if epsilon is not None and not 0.0 <= epsilon <= 1.0:
+            raise ValueError(f"epsilon must be from 0 to 1, got {epsilon}")
         task = self.task(name)
-        controller = TeachController(self, task, np.random.default_rng([seed, task.id]))
+        rng = np.random.default_rng([seed, task.id])
+        controller = TeachController(self, task, rng, epsilon)
         self.controller = controller
         return self.live.submit(lambda s: s.set_controller(MODE, controller))
 

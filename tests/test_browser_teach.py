@@ -164,8 +164,15 @@ def test_the_teaching_dashboard_teaches_with_keys_and_refuses_a_bad_size(
         expect(page.locator("#events tr").first).to_contain_text("undo #")
         expect(page.locator("#signals-hint")).to_have_text("2 in all, newest first")
 
+        page.fill("#explore", "1.5")  # refused: nothing starts
+        page.click("#start")
+        expect(page.locator("#message")).to_contain_text("body.epsilon: Input should be less")
+        expect(page.locator("#running")).to_have_text("not running")
+        page.fill("#explore", "0.5")
         page.click("#start")  # the robot homes: its target is ringed on the plan
-        expect(page.locator("#message")).to_contain_text("Started Lab: the robot is in teach mode")
+        expect(page.locator("#message")).to_contain_text(
+            "Started Lab (explore 0.5): the robot is in teach mode"
+        )
         expect(page.locator("#running")).to_have_text("the robot is learning Lab")
         expect(page.locator("#plan-views rect.target")).to_have_count(1, timeout=30_000)
         page.click("#stop")

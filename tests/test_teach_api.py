@@ -519,6 +519,27 @@ def _started_controller(task_client: TestClient):
     return teaching, live, teaching.views(), teaching.controller
 
 
+def test_start_takes_the_exploration_and_refuses_one_out_of_range(
+    task_client: TestClient,
+) -> None:
+    live = task_client.app.state.live
+    for body in ({"epsilon": 1.5}, {"epsilon": -0.1}, {"epsilon": "0.5"}, {"eps": 0.1}):
+        response = task_client.post(f"/api/teach/{URL_TASK}/start", json=body)
+        assert response.status_code == 422, body
+        assert response.json()["detail"].startswith("body.eps")
+        assert live.snapshot().mode == "manual" and teaching_of(task_client).controller is None
+    default = task_client.post(f"/api/teach/{URL_TASK}/start")  # no body: the paper's 0.99
+    assert default.status_code == 200 and default.json()["epsilon"] == pytest.approx(0.99)
+    greedy = task_client.post(f"/api/teach/{URL_TASK}/start", json={"epsilon": 0})
+    assert greedy.status_code == 200
+    assert greedy.json() == {"task": TASK, "mode": MODE, "epsilon": 0.0}
+    controller = teaching_of(task_client).controller
+    controller.decisions = 1000  # no decay brings it back
+    assert controller.epsilon == 0.0
+    stopped = task_client.post(f"/api/teach/{URL_TASK}/stop").json()
+    assert stopped == {"task": TASK, "mode": "manual", "epsilon": None}
+
+
 def test_the_controller_keeps_its_target_until_the_feasible_set_changes(
     task_client: TestClient,
 ) -> None:

@@ -177,10 +177,16 @@ def test_start_and_stop_drive_the_live_robot(scene: SceneAdapter) -> None:
     panel.new_task.value = "Room B"
     press(panel.create)
     press(panel.start)
-    assert scene.live.mode == MODE and "Teaching" in panel.status.content
+    assert scene.live.mode == MODE and "Teaching **Room B** (explore 0.99)" in panel.status.content
+    assert panel.teaching.controller.epsilon == pytest.approx(0.99)
     scene.live.step_once()
     press(panel.stop)
     assert scene.live.mode == "manual" and EXTRAS_KEY not in scene.live.extras
+    panel.explore.value = 0.0  # what it has learned: no exploration
+    press(panel.start)
+    assert panel.teaching.controller.epsilon == 0.0
+    assert "Showing what **Room B** has learned" in panel.status.content
+    press(panel.stop)
 
 
 def test_navigate_stop_says_teaching_drives_and_leaves_it_running(scene: SceneAdapter) -> None:

@@ -6,7 +6,8 @@
   drives the robot).
 - ``POST /api/teach/{task}/reward {"value"}`` and ``/punish {"value"}``: the signal's size,
   a finite number from 0 to 10 (a punishment applies ``-value``); otherwise 422 and
-  nothing is stored. ``/undo`` (409 when nothing is left to undo), ``/start``, ``/stop``.
+  nothing is stored. ``/undo`` (409 when nothing is left to undo), ``/start`` (optional
+  ``{"epsilon"}``: the exploration at first, 0..1), ``/stop``.
 - ``GET /api/views`` (every stored view with its value per task), ``GET
   /api/views/{id}.png`` (its panorama), ``GET /api/tasks/{task}/goal-views``.
 
@@ -37,6 +38,7 @@ from server.schemas import (
     TeacherEventOut,
     TeacherSignalIn,
     TeachRunOut,
+    TeachStartIn,
     ViewsOut,
 )
 from server.teaching import (
@@ -199,12 +201,18 @@ def undo_signal(task: TaskName, teaching: TeachingDep) -> TeacherEventOut:
 
 
 @teach_router.post("/{task}/start", response_model=TeachRunOut)
-async def start_teaching(task: TaskName, teaching: TeachingDep) -> TeachRunOut:
-    """Let the teaching controller drive the live robot for this task."""
+async def start_teaching(
+    task: TaskName, teaching: TeachingDep, body: TeachStartIn | None = None
+) -> TeachRunOut:
+    """Let the teaching controller drive the live robot for this task, exploring with
+    ``epsilon`` at first (default 0.99; 0: what it has learned)."""
     info = _task_or_404(teaching, task)
-    future = await run_in_threadpool(teaching.start, info.name)
+    epsilon = body.epsilon if body is not None else None
+    future = await run_in_threadpool(teaching.start, info.name, 0, epsilon)
     await run_in_threadpool(future.result, 5.0)
-    return TeachRunOut(task=info.name, mode=teaching.live.snapshot().mode)
+    controller = teaching.controller
+    return TeachRunOut(task=info.name, mode=teaching.live.snapshot().mode,
+                       epsilon=controller.epsilon if controller is not None else None)  # fmt: skip
 
 
 @teach_router.post("/{task}/stop", response_model=TeachRunOut)

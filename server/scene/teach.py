@@ -69,6 +69,8 @@ MARKER_SCALE = 1.3
 GOAL_MIN_VALUE = 1e-6
 """The goal view is shown once the task values some view above this (values start within
 +-1e-7): before that, or with every value punished below it, no view is the goal."""
+EXPLORE_DEFAULT = 0.99
+"""The Explore slider's first position: the paper's epsilon at the start of teaching."""
 GREY = np.array([205.0, 205.0, 205.0])
 GREEN = np.array([20.0, 150.0, 60.0])
 RED = np.array([200.0, 40.0, 40.0])
@@ -86,7 +88,7 @@ class Teaching(Protocol):
     def views(self) -> ViewTable: ...
     def all_values(self) -> dict[str, np.ndarray]: ...
     def create_task(self, name: str) -> Any: ...
-    def start(self, name: str) -> Any: ...
+    def start(self, name: str, seed: int = 0, epsilon: float | None = None) -> Any: ...
     def stop(self) -> Any: ...
     def reward(self, name: str, size: float) -> Any: ...
     def punish(self, name: str, size: float) -> Any: ...
@@ -200,6 +202,11 @@ class TeachPanel:
             self.create = gui.add_button("Create", icon=viser.Icon.PLUS)
             self.start = gui.add_button("Start", icon=viser.Icon.PLAYER_PLAY,
                                         hint="The robot moves by the policy")  # fmt: skip
+            self.explore = gui.add_slider(
+                "Explore", min=0.0, max=1.0, step=0.01, initial_value=EXPLORE_DEFAULT,
+                hint="Epsilon at Start: the chance of passing over each feasible view (0.99, "
+                "the paper's, nearly at random; 0: the best-valued view, what it has learned)",
+            )  # fmt: skip
             self.stop = gui.add_button("Stop", icon=viser.Icon.PLAYER_STOP)
             self.size = gui.add_slider("Size", min=0.0, max=10.0, step=0.5, initial_value=1.0)
             self.reward = gui.add_button("Reward", color="green", icon=viser.Icon.THUMB_UP)
@@ -242,12 +249,18 @@ class TeachPanel:
         name = self._task_or_say()
         if name is None:
             return
+        epsilon = float(self.explore.value)
         try:
-            self.teaching.start(name)  # queued for the simulation thread
+            self.teaching.start(name, epsilon=epsilon)  # queued for the simulation thread
         except Exception as exc:
             self.status.content = f"**Not started:** {_message(exc)}"
             return
-        self.status.content = f"Teaching **{name}**: reward or punish what the robot does."
+        if epsilon == 0.0:
+            self.status.content = (f"Showing what **{name}** has learned (explore 0): the robot "
+                                   "takes the best-valued view each time.")  # fmt: skip
+        else:
+            self.status.content = (f"Teaching **{name}** (explore {epsilon:.2f}): reward or "
+                                   "punish what the robot does.")  # fmt: skip
 
     def stop_teaching(self) -> None:
         try:

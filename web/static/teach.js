@@ -240,10 +240,13 @@ async function act(kind) {
   if (!state.task) return say("Create a task first.", true);
   const path = `/api/teach/${encodeURIComponent(state.task)}/${kind}`;
   try {
-    const body = kind === "reward" || kind === "punish" ? { value: size() } : undefined;
+    const body = kind === "reward" || kind === "punish" ? { value: size() }
+      : kind === "start" ? { epsilon: Number($("explore").value) } : undefined;
     const result = await post(path, body);
-    if (kind === "start" || kind === "stop") {
-      say(`${kind === "start" ? "Started" : "Stopped"} ${result.task}: the robot is in ${result.mode} mode.`);
+    if (kind === "start") {
+      say(`Started ${result.task} (explore ${result.epsilon}): the robot is in ${result.mode} mode.`);
+    } else if (kind === "stop") {
+      say(`Stopped ${result.task}: the robot is in ${result.mode} mode.`);
     } else if (kind === "undo") {
       say(`Undid event #${result.reverts_event_id} (event #${result.id}).`);
     } else {
