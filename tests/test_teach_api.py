@@ -440,7 +440,8 @@ def test_a_restarted_server_resumes_values_and_events(tmp_path: Path) -> None:
 def test_the_controller_steps_and_publishes_feasible_views(task_client: TestClient) -> None:
     live = task_client.app.state.live
     response = task_client.post(f"/api/teach/{URL_TASK}/start")
-    assert response.status_code == 200 and response.json() == {"task": TASK, "mode": MODE, "epsilon": 0.99}
+    assert response.status_code == 200
+    assert response.json() == {"task": TASK, "mode": MODE, "epsilon": 0.99}
     assert task_client.get("/api/tasks").json()[0]["running"] is True
     start = live.snapshot().odometric_pose.copy()
     for _ in range(40):
