@@ -72,6 +72,13 @@ KIND_DEFAULTS: dict[str, dict[str, Any]] = {
 
 MIN_EXAMPLES = 2
 """A run needs at least one training and one validation example."""
+HOW_TO_LABEL: dict[str, str] = {
+    "features": "label some first (the scene's 'Label this grid' folder, or "
+    "`pavlov collect --n 200 --labeller oracle`)",
+    "trashcan": "collect some first with `pavlov collect --kind camera --n 200 --labeller "
+    "oracle` (the scene labels sonar grids only)",
+}
+"""What a refused job says to do, by kind: where its labelled examples come from."""
 
 IDLE_POLL_S = 2.0
 """How often an idle worker looks for queued runs it was not told about."""
@@ -500,7 +507,7 @@ def queue_job(
         examples = "grid" if kind == "features" else "camera"
         raise TooFewExamples(
             f"a {kind} job needs at least {MIN_EXAMPLES} labelled {examples} examples, "
-            f"{'found' if example_ids is None else 'was given'} {len(ids)}; label some first"
+            f"{'found' if example_ids is None else 'was given'} {len(ids)}; {HOW_TO_LABEL[kind]}"
         )
     with transaction(sessions) as session:
         run = add_training_run(session=session, kind=kind, config=config.to_dict(),

@@ -333,6 +333,15 @@ class JobPage(BaseModel):
     limit: int = Field(le=MAX_PAGE)
 
 
+class TrainableOut(BaseModel):
+    """What a training run of one kind would train on now (``GET /api/jobs/examples``)."""
+
+    kind: str
+    labelled: int = Field(description="labelled examples a run of this kind would use")
+    needed: int = Field(description="the fewest a run needs")
+    how_to_label: str = Field(description="where such examples come from")
+
+
 class ModelOut(BaseModel):
     """A trained detector."""
 

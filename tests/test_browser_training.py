@@ -63,7 +63,11 @@ def test_the_training_dashboard_runs_shows_and_promotes_a_detector(
     with chromium_page(tmp_path, (1440, 900) if update else (960, 600)) as page:
         page.goto(f"{url}/training")
         expect(page.locator("body")).to_have_attribute("data-ready", "true", timeout=30_000)
-        expect(page.locator("#runs tr")).to_have_count(0)
+        expect(page.locator("#runs tr[data-run]")).to_have_count(0)
+        expect(page.locator("#runs td.empty")).to_contain_text("No run yet")
+        expect(page.locator("#trainable")).to_have_text(
+            "To train on: 40 labelled sonar grids · 0 labelled camera examples."
+        )
 
         page.fill("#epochs", "0")  # refused by the API: its reason, and no run
         page.click("#start")
@@ -71,9 +75,13 @@ def test_the_training_dashboard_runs_shows_and_promotes_a_detector(
             "422: body.config.epochs: Input should be greater than or equal to 1"
         )
         page.select_option("#kind", "trashcan")  # no camera examples stored
+        expect(page.locator("#trainable")).to_contain_text(
+            "A trashcan run needs at least 2: collect some first with `pavlov collect --kind camera"
+        )
         page.fill("#epochs", "5")
         page.click("#start")
         expect(page.locator("#message")).to_contain_text("409: ")
+        expect(page.locator("#message")).to_contain_text("the scene labels sonar grids only")
         assert httpx.get(f"{url}/api/jobs").json()["total"] == 0
 
         page.select_option("#kind", "features")

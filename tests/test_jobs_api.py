@@ -274,13 +274,33 @@ def test_config_trainconfig_refuses_is_422(client: TestClient) -> None:
     assert "Rprop" in response.json()["detail"]
 
 
-def test_no_labelled_examples_is_409(client: TestClient) -> None:
+def test_no_labelled_examples_is_409_saying_where_they_come_from(client: TestClient) -> None:
     store_grids(client, n=3, labelled=False)
     response = client.post("/api/jobs", json={"kind": "features"})
     assert response.status_code == 409
-    assert "labelled grid examples" in response.json()["detail"]
-    assert "found 0" in response.json()["detail"]
+    assert response.json()["detail"] == (
+        "a features job needs at least 2 labelled grid examples, found 0; label some first "
+        "(the scene's 'Label this grid' folder, or `pavlov collect --n 200 --labeller oracle`)"
+    )
+    camera = client.post("/api/jobs", json={"kind": "trashcan"})
+    assert camera.status_code == 409
+    assert camera.json()["detail"].endswith(
+        "found 0; collect some first with `pavlov collect --kind camera --n 200 --labeller "
+        "oracle` (the scene labels sonar grids only)"
+    )
     assert client.get("/api/jobs").json()["total"] == 0
+
+
+def test_the_examples_each_kind_would_train_on_are_counted(client: TestClient) -> None:
+    store_grids(client, n=3)
+    store_grids(client, n=2, labelled=False)
+    response = client.get("/api/jobs/examples")
+    assert response.status_code == 200
+    body = {item["kind"]: item for item in response.json()}
+    assert set(body) == {"features", "trashcan"}
+    assert (body["features"]["labelled"], body["features"]["needed"]) == (3, 2)
+    assert body["trashcan"]["labelled"] == 0
+    assert "pavlov collect --kind camera" in body["trashcan"]["how_to_label"]
 
 
 def test_unknown_example_id_is_422(client: TestClient) -> None:

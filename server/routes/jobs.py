@@ -1,8 +1,9 @@
 """``/api/jobs``: training runs -- start, list, show, follow live (server-sent events), cancel.
 
 A run is trained by the app's :class:`server.jobs.JobRunner`; the database row is the
-truth, the event stream a live view of it. Route order: ``/{id}/events`` and
-``/{id}/cancel`` are distinct paths, so declaration order does not matter here.
+truth, the event stream a live view of it. Route order: ``/examples`` (what each kind of
+run would train on) is declared before ``/{id}``; ``/{id}/events`` and ``/{id}/cancel`` are
+distinct paths.
 """
 
 from __future__ import annotations
@@ -20,6 +21,8 @@ from starlette.concurrency import run_in_threadpool
 
 from server.deps import Offset, RowId, SessionDep
 from server.jobs import (
+    HOW_TO_LABEL,
+    MIN_EXAMPLES,
     JobRunnerDep,
     TooFewExamples,
     is_finished,
@@ -27,7 +30,7 @@ from server.jobs import (
     queue_job,
     status_event,
 )
-from server.schemas import EpochOut, JobCreate, JobDetailOut, JobOut, JobPage
+from server.schemas import EpochOut, JobCreate, JobDetailOut, JobOut, JobPage, TrainableOut
 from storage.db import transaction
 from storage.errors import NotFound
 from storage.models import TrainingRun
@@ -35,6 +38,7 @@ from storage.repositories import (
     MAX_PAGE,
     cancel_queued_run,
     get_training_run,
+    labelled_example_ids,
     list_training_epochs,
     list_training_runs,
 )
@@ -64,6 +68,15 @@ def create_job(body: JobCreate, request: Request, runner: JobRunnerDep) -> JobOu
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, detail) from None
     except TooFewExamples as error:
         raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
+
+
+@router.get("/examples", response_model=list[TrainableOut])
+def trainable_examples(session: SessionDep) -> list[TrainableOut]:
+    """Per kind of run, how many labelled examples it would train on, how many it needs, and
+    where they come from (declared before ``/{job_id}``)."""
+    return [TrainableOut(kind=kind, labelled=len(labelled_example_ids(session=session, kind=kind)),
+                         needed=MIN_EXAMPLES, how_to_label=how)
+            for kind, how in HOW_TO_LABEL.items()]  # fmt: skip
 
 
 @router.get("", response_model=JobPage)

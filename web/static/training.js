@@ -1,6 +1,7 @@
 // The training dashboard: every detector-training run, newest first; the chosen run's
 // accuracy and loss by epoch, its model's validation confusion matrix, Cancel and Promote.
-// Starts runs with POST /api/jobs; polls GET /api/jobs and GET /api/models; reads a
+// Starts runs with POST /api/jobs; polls GET /api/jobs and GET /api/models (and, every
+// few seconds, GET /api/jobs/examples: what each kind would train on); reads a
 // finished run once (GET /api/jobs/{id}) and follows a queued or running one through its
 // server-sent events (GET /api/jobs/{id}/events), so a long run is not re-read whole every
 // second. Helpers are in common.js.
@@ -36,6 +37,15 @@ function renderRuns(page) {
     tr.addEventListener("click", () => pick(run.id));
     return tr;
   });
+  if (!rows.length) {
+    const tr = document.createElement("tr");
+    const td = document.createElement("td");
+    td.colSpan = 7;
+    td.className = "empty";
+    td.textContent = "No run yet: start one above. Its curves and confusion matrix show here.";
+    tr.appendChild(td);
+    rows.push(tr);
+  }
   $("runs").replaceChildren(...rows);
   $("runs-hint").textContent = page.total > page.items.length
     ? `the newest ${page.items.length} of ${page.total}; click one` : `${page.total} in all; click one`;
@@ -238,6 +248,27 @@ async function promote() {
   await poll();
 }
 
+// ------------------------------------------------------------------ what there is to train on
+
+const EXAMPLES_EVERY = 5; // polls between reads of the labelled-example counts
+const EXAMPLE_NAMES = { features: "labelled sonar grids", trashcan: "labelled camera examples" };
+
+function renderTrainable() {
+  const items = state.trainable ?? [];
+  const chosen = items.find((t) => t.kind === $("kind").value);
+  const counts = items.map((t) => `${t.labelled} ${EXAMPLE_NAMES[t.kind] ?? t.kind}`).join(" · ");
+  const short = chosen && chosen.labelled < chosen.needed
+    ? ` A ${chosen.kind} run needs at least ${chosen.needed}: ${chosen.how_to_label}.` : "";
+  $("trainable").textContent = items.length ? `To train on: ${counts}.${short}` : "";
+}
+
+async function refreshTrainable(force) {
+  state.polls = (state.polls ?? 0) + 1;
+  if (!force && state.trainable && state.polls % EXAMPLES_EVERY) return;
+  state.trainable = await api("/api/jobs/examples");
+  renderTrainable();
+}
+
 // ------------------------------------------------------------------ polling
 
 let polling = false;
@@ -249,6 +280,7 @@ async function poll() {
     const [runs, models] = await Promise.all([api("/api/jobs?limit=50"), api("/api/models?limit=50")]);
     state.models = models.items;
     renderRuns(runs);
+    await refreshTrainable(false);
     await refreshDetail();
     document.body.dataset.ready = "true";
   } catch (error) {
@@ -259,6 +291,7 @@ async function poll() {
 }
 
 $("start").addEventListener("click", startRun);
+$("kind").addEventListener("change", renderTrainable);
 $("cancel").addEventListener("click", cancelRun);
 $("promote").addEventListener("click", promote);
 poll();
