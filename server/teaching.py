@@ -514,15 +514,19 @@ class TeachingService:
 
     # ------------------------------------------------------------------ driving
 
-    def start(self, name: str, seed: int = 0, epsilon: float | None = None) -> Future:
+    def start(
+        self, name: str, seed: int | None = None, epsilon: float | None = None
+    ) -> Future:
         """Let a new controller drive the live robot for task ``name`` (queued), exploring
         with ``epsilon`` at first (0..1; None: the config's, the paper's 0.99; 0 follows
-        the learned values alone: what the robot has learned)."""
+        the learned values alone: what the robot has learned). Its draws come from
+        ``[seed, task id]``; ``seed`` None: the live run's seed (the Run folder's)."""
         if self.live is None:
             raise RuntimeError("no live session")
         if epsilon is not None and not 0.0 <= epsilon <= 1.0:
             raise ValueError(f"epsilon must be from 0 to 1, got {epsilon}")
         task = self.task(name)
+        seed = int(self.live.snapshot().seed) if seed is None else seed
         rng = np.random.default_rng([seed, task.id])
         controller = TeachController(self, task, rng, epsilon)
         self.controller = controller

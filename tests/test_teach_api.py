@@ -541,6 +541,16 @@ def test_start_takes_the_exploration_and_refuses_one_out_of_range(
     assert stopped == {"task": TASK, "mode": "manual", "epsilon": None}
 
 
+def test_the_controller_draws_from_the_live_runs_seed(task_client: TestClient) -> None:
+    live = task_client.app.state.live
+    task_id = task_client.get("/api/tasks").json()[0]["id"]
+    live.call(lambda s: s.reset(5))
+    task_client.post(f"/api/teach/{URL_TASK}/start")
+    draw = teaching_of(task_client).controller.rng.random()
+    assert draw == np.random.default_rng([5, task_id]).random()
+    task_client.post(f"/api/teach/{URL_TASK}/stop")
+
+
 def test_the_controller_keeps_its_target_until_the_feasible_set_changes(
     task_client: TestClient,
 ) -> None:

@@ -208,7 +208,7 @@ async def start_teaching(
     ``epsilon`` at first (default 0.99; 0: what it has learned)."""
     info = _task_or_404(teaching, task)
     epsilon = body.epsilon if body is not None else None
-    future = await run_in_threadpool(teaching.start, info.name, 0, epsilon)
+    future = await run_in_threadpool(teaching.start, info.name, None, epsilon)
     await run_in_threadpool(future.result, 5.0)
     controller = teaching.controller
     return TeachRunOut(task=info.name, mode=teaching.live.snapshot().mode,
