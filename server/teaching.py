@@ -497,9 +497,16 @@ class TeachingService:
             return [_signal_of(r, task.name) for r in rows], total
 
     def active_fields(self) -> tuple[np.ndarray, np.ndarray, bool]:
-        """``(s, s', terminal)``: the positions a signal updates, those it bootstraps from."""
+        """``(s, s', terminal)``: the positions a signal updates, those it bootstraps from.
+
+        The controller's fields while it drives the robot; otherwise (never started, stopped,
+        or replaced by driving by hand, wandering or navigating) the views feasible from the
+        live panorama now, terminal. A stopped controller's fields are of where it stopped,
+        not of where the robot is when the teacher judges it."""
         controller = self.controller
-        fields = controller.fields() if controller is not None else None
+        driving = controller is not None and (
+            self.live is None or self.live.snapshot().mode == MODE)  # fmt: skip
+        fields = controller.fields() if driving else None
         if fields is not None:
             return fields
         return self.scan_live(), np.empty(0, dtype=np.int64), True

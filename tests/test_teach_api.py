@@ -28,6 +28,7 @@ from server.teach_controller import lag_steps
 from server.teaching import (
     EXTRAS_KEY,
     MODE,
+    TaskInfo,
     TeachConfig,
     TeachingService,
     view_layout,
@@ -41,13 +42,26 @@ URL_TASK = "Room%20A"
 
 
 class StubFields:
-    """Stands in for the controller: fixed active fields (view positions)."""
+    """Stands in for the teaching controller: fixed active fields (view positions); it
+    drives the robot nowhere."""
+
+    task = TaskInfo(-1, "(stub)", None)
 
     def __init__(self, active: list[int], next_active: list[int], terminal: bool = False):
         self._fields = (np.array(active), np.array(next_active), terminal)
 
     def fields(self) -> tuple[np.ndarray, np.ndarray, bool]:
         return self._fields
+
+    def act(self, session: object, obs: object) -> tuple[float, float]:
+        return 0.0, 0.0
+
+
+def drive_with(teaching: TeachingService, stub: StubFields) -> None:
+    """Make ``stub`` the teaching controller driving the live robot: a signal reads the
+    fields of the controller that drives (the live session is not stepping in these tests)."""
+    teaching.controller = stub
+    teaching.live.call(lambda s: s.set_controller(MODE, stub))
 
 
 def make_client(db_path: Path) -> TestClient:
@@ -128,7 +142,7 @@ def test_a_task_name_with_url_characters_is_taught_through_its_escaped_path(
 
     name = "50% of Room B? #2"
     assert client.post("/api/tasks", json={"name": name}).status_code == 201
-    teaching_of(client).controller = StubFields([3], [3])
+    drive_with(teaching_of(client), StubFields([3], [3]))
     path = quote(name, safe="")
     event = client.post(f"/api/teach/{path}/reward", json={"value": 1.0})
     assert event.status_code == 200 and event.json()["task"] == name
@@ -147,9 +161,8 @@ def _value_rows(client: TestClient, task_id: int) -> int:
 
 
 def test_a_rename_keeps_the_values_and_the_events(task_client: TestClient) -> None:
-    teaching_of(task_client).controller = StubFields([2], [2])
+    drive_with(teaching_of(task_client), StubFields([2], [2]))
     event = task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": 2.0}).json()
-    teaching_of(task_client).controller = None  # the stub stood in for the signal only
     before = values_of(task_client)
     response = task_client.patch(f"/api/tasks/{URL_TASK}", json={"name": " Room  B "})
     assert response.status_code == 200
@@ -205,7 +218,7 @@ def test_a_task_never_taught_is_deleted_with_its_values(task_client: TestClient)
 
 
 def test_a_taught_task_is_not_deleted(task_client: TestClient) -> None:
-    teaching_of(task_client).controller = StubFields([1], [1])
+    drive_with(teaching_of(task_client), StubFields([1], [1]))
     task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": 1.0})
     task_client.post(f"/api/teach/{URL_TASK}/undo")  # undone, but still in the log
     values = values_of(task_client)
@@ -228,7 +241,6 @@ class DeletingFields(StubFields):
         self.teaching, self.task_name = teaching, task
 
     def fields(self) -> tuple[np.ndarray, np.ndarray, bool]:
-        self.teaching.controller = None
         self.teaching.delete_task(self.task_name)
         return super().fields()
 
@@ -238,7 +250,7 @@ def test_a_signal_for_a_task_deleted_meanwhile_is_404_and_stores_nothing(
 ) -> None:
     teaching = teaching_of(task_client)
     task_id = task_client.get("/api/tasks").json()[0]["id"]
-    teaching.controller = DeletingFields(teaching, TASK)
+    drive_with(teaching, DeletingFields(teaching, TASK))
     response = task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": 1.0})
     assert response.status_code == 404 and "no task named 'Room A'" in response.json()["detail"]
     assert task_client.get("/api/tasks").json() == []
@@ -282,7 +294,7 @@ def test_the_running_task_is_not_deleted_and_is_renamed_running(
 def test_bad_signal_is_422_and_changes_nothing(
     task_client: TestClient, kind: str, raw: str, message: str
 ) -> None:
-    teaching_of(task_client).controller = StubFields([0, 1], [1, 2])
+    drive_with(teaching_of(task_client), StubFields([0, 1], [1, 2]))
     before = values_of(task_client)
     response = task_client.post(
         f"/api/teach/{URL_TASK}/{kind}", content=raw, headers={"content-type": "application/json"}
@@ -320,7 +332,7 @@ def test_unknown_task_is_404(task_client: TestClient, method: str, path: str) ->
 
 
 def test_reward_changes_the_active_views_by_the_td_amount(task_client: TestClient) -> None:
-    teaching_of(task_client).controller = StubFields([3, 5, 8], [8, 13])
+    drive_with(teaching_of(task_client), StubFields([3, 5, 8], [8, 13]))
     v = values_of(task_client)
     response = task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": 3.0})
     assert response.status_code == 200, response.text
@@ -343,7 +355,7 @@ def test_reward_changes_the_active_views_by_the_td_amount(task_client: TestClien
 
 
 def test_punish_is_a_negative_reward(task_client: TestClient) -> None:
-    teaching_of(task_client).controller = StubFields([2], [], terminal=True)
+    drive_with(teaching_of(task_client), StubFields([2], [], terminal=True))
     v = values_of(task_client)
     event = task_client.post(f"/api/teach/{URL_TASK}/punish", json={"value": 1.0}).json()
     assert event["kind"] == "punish" and event["signal"] == -1.0
@@ -353,10 +365,10 @@ def test_punish_is_a_negative_reward(task_client: TestClient) -> None:
 def test_undo_restores_the_values_and_is_an_event(task_client: TestClient) -> None:
     teaching = teaching_of(task_client)
     start = values_of(task_client)
-    teaching.controller = StubFields([1, 2], [2])
+    drive_with(teaching, StubFields([1, 2], [2]))
     first = task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": 2.0}).json()
     after_first = values_of(task_client)
-    teaching.controller = StubFields([2, 4], [4])
+    drive_with(teaching, StubFields([2, 4], [4]))
     second = task_client.post(f"/api/teach/{URL_TASK}/punish", json={"value": 1.0}).json()
 
     undo = task_client.post(f"/api/teach/{URL_TASK}/undo")
@@ -380,7 +392,7 @@ def test_undo_restores_the_values_and_is_an_event(task_client: TestClient) -> No
 def test_events_limit_gives_the_newest_oldest_first_and_counts_them_all(
     task_client: TestClient,
 ) -> None:
-    teaching_of(task_client).controller = StubFields([1], [1])
+    drive_with(teaching_of(task_client), StubFields([1], [1]))
     for size in (1.0, 2.0, 3.0):
         task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": size})
     task_client.post(f"/api/teach/{URL_TASK}/undo")
@@ -400,7 +412,7 @@ def test_events_limit_gives_the_newest_oldest_first_and_counts_them_all(
 
 
 def test_goal_views_are_the_highest_valued(task_client: TestClient) -> None:
-    teaching_of(task_client).controller = StubFields([7], [], terminal=True)
+    drive_with(teaching_of(task_client), StubFields([7], [], terminal=True))
     task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": 3.0})
     items = task_client.get("/api/views").json()["items"]
     goal = task_client.get(f"/api/tasks/{URL_TASK}/goal-views", params={"limit": 2}).json()
@@ -420,7 +432,7 @@ def test_a_restarted_server_resumes_values_and_events(tmp_path: Path) -> None:
     db = tmp_path / "shared.sqlite"
     with make_client(db) as first:
         first.post("/api/tasks", json={"name": TASK})
-        teaching_of(first).controller = StubFields([0, 4], [4, 9])
+        drive_with(teaching_of(first), StubFields([0, 4], [4, 9]))
         event = first.post(f"/api/teach/{URL_TASK}/reward", json={"value": 1.5}).json()
         values = values_of(first)
         view_ids = [item["id"] for item in first.get("/api/views").json()["items"]]
@@ -549,6 +561,27 @@ def test_the_controller_draws_from_the_live_runs_seed(task_client: TestClient) -
     draw = teaching_of(task_client).controller.rng.random()
     assert draw == np.random.default_rng([5, task_id]).random()
     task_client.post(f"/api/teach/{URL_TASK}/stop")
+
+
+def test_after_stop_a_signal_judges_where_the_robot_is_not_where_teaching_stopped(
+    task_client: TestClient,
+) -> None:
+    """The stopped controller's fields are of the place it stopped at; the teacher who then
+    drives the robot elsewhere by hand and rewards judges the new place."""
+    teaching, live, views, controller = _started_controller(task_client)
+    here = views.poses[0].copy()
+    live.call(lambda s: setattr(s.sim, "true_pose", here))
+    live.call(lambda s: controller.decide(s, s.sim.odometric_pose.copy()))
+    stopped_at = controller.fields()[0]
+    assert len(stopped_at) > 0
+    task_client.post(f"/api/teach/{URL_TASK}/stop")
+    far = int(np.argmax(np.linalg.norm(views.poses[:, :2] - here[:2], axis=1)))
+    there = views.poses[far].copy()
+    live.call(lambda s: setattr(s.sim, "true_pose", there))
+    now = teaching.scan_live()
+    assert len(now) > 0 and set(now.tolist()) != set(stopped_at.tolist())
+    event = task_client.post(f"/api/teach/{URL_TASK}/reward", json={"value": 1.0}).json()
+    assert event["view_ids"] == [int(views.ids[k]) for k in now]
 
 
 def test_the_controller_keeps_its_target_until_the_feasible_set_changes(

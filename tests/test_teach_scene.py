@@ -29,7 +29,7 @@ from server.scene.teach import (
     square_size,
     value_colors,
 )
-from server.teaching import EXTRAS_KEY, MODE, TeachingService
+from server.teaching import EXTRAS_KEY, MODE, TaskInfo, TeachingService
 from storage.db import make_engine, session_factory, transaction
 from storage.migrate import upgrade
 from storage.repositories import get_or_create_map
@@ -37,11 +37,24 @@ from tests.scene_tools import press
 
 
 class StubFields:
+    """Stands in for the teaching controller: fixed active fields; it drives nowhere."""
+
+    task = TaskInfo(-1, "(stub)", None)
+
     def __init__(self, active: list[int], next_active: list[int]):
         self._fields = (np.array(active), np.array(next_active), False)
 
     def fields(self):
         return self._fields
+
+    def act(self, session, obs):
+        return 0.0, 0.0
+
+
+def drive_with(teaching: TeachingService, stub: StubFields) -> None:
+    """Make ``stub`` the controller driving the (not stepping) live robot."""
+    teaching.controller = stub
+    teaching.live.call(lambda s: s.set_controller(MODE, stub))
 
 
 @pytest.fixture(scope="module")
@@ -119,7 +132,7 @@ def test_create_a_task_and_reward_recolours_its_squares(scene: SceneAdapter) -> 
     np.testing.assert_allclose(plates[:, :2], panel.poses[:, :2] + [0.0, SQUARE_LIFT_M],
                                atol=1e-5)  # fmt: skip
 
-    panel.teaching.controller = StubFields([4, 6], [6])
+    drive_with(panel.teaching, StubFields([4, 6], [6]))
     panel.size.value = 3.0
     press(panel.reward)
     assert panel.last_reward_to_scene_ms is not None and panel.last_reward_to_scene_ms >= 0
@@ -158,9 +171,8 @@ def test_a_rename_or_delete_through_the_api_lays_the_folder_out_again(scene: Sce
         panel.new_task.value = name
         press(panel.create)
     panel.task.value = "Lab"
-    panel.teaching.controller = StubFields([2], [2])
+    drive_with(panel.teaching, StubFields([2], [2]))
     press(panel.reward)  # Lab is taught: view 2's Lab square turns green
-    panel.teaching.controller = None
     panel.teaching.rename_task("Lab", "The Lab")
     assert panel.task.options == ("Room A", "The Lab")
     n_views = len(panel.view_ids)
