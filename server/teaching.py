@@ -532,11 +532,12 @@ class TeachingService:
             raise RuntimeError("no live session")
         if epsilon is not None and not 0.0 <= epsilon <= 1.0:
             raise ValueError(f"epsilon must be from 0 to 1, got {epsilon}")
-        task = self.task(name)
         seed = int(self.live.snapshot().seed) if seed is None else seed
-        rng = np.random.default_rng([seed, task.id])
-        controller = TeachController(self, task, rng, epsilon)
-        self.controller = controller
+        with self._lock:  # not while the task is being deleted
+            task = self.task(name)
+            rng = np.random.default_rng([seed, task.id])
+            controller = TeachController(self, task, rng, epsilon)
+            self.controller = controller
         return self.live.submit(lambda s: s.set_controller(MODE, controller))
 
     def stop(self) -> Future:
