@@ -236,12 +236,18 @@ function size() {
   return Number($("size").value);
 }
 
+function explore() {
+  // An empty (or unreadable) Explore field leaves the server's default, the paper's 0.99.
+  const text = $("explore").value.trim();
+  return text === "" ? {} : { epsilon: Number(text) };
+}
+
 async function act(kind) {
   if (!state.task) return say("Create a task first.", true);
   const path = `/api/teach/${encodeURIComponent(state.task)}/${kind}`;
   try {
     const body = kind === "reward" || kind === "punish" ? { value: size() }
-      : kind === "start" ? { epsilon: Number($("explore").value) } : undefined;
+      : kind === "start" ? explore() : undefined;
     const result = await post(path, body);
     if (kind === "start") {
       say(`Started ${result.task} (explore ${result.epsilon}): the robot is in ${result.mode} mode.`);
