@@ -38,6 +38,7 @@ import logging
 import math
 import threading
 import time
+from collections import Counter
 from collections.abc import Callable
 from concurrent.futures import Future
 from dataclasses import dataclass
@@ -299,6 +300,8 @@ class TeachingService:
         self._views: ViewDatabase | None = None
         self._values: dict[int, np.ndarray] = {}  # task id -> (V,) read-only, replaced
         self.controller: TeachController | None = None
+        self._starting: Counter[int] = Counter()  # task id -> starts not yet applied
+        self._starting_lock = threading.Lock()  # also taken on the simulation thread
         self._listeners: list[Callable[[], None]] = []
 
     # ------------------------------------------------------------------ views and tasks
@@ -365,7 +368,9 @@ class TeachingService:
             row = get_task_by_name(session=session, name=name)
             if row is None:
                 raise UnknownTask(f"no task named {name!r}")
-            if self.running_task() == row.name:
+            with self._starting_lock:
+                starting = self._starting[row.id] > 0
+            if starting or self.running_task() == row.name:
                 raise TaskRunning(f"task {row.name!r} is driving the robot: stop it first")
             task_id = row.id
             delete_task(session=session, task=row)
@@ -538,7 +543,17 @@ class TeachingService:
             rng = np.random.default_rng([seed, task.id])
             controller = TeachController(self, task, rng, epsilon)
             self.controller = controller
-        return self.live.submit(lambda s: s.set_controller(MODE, controller))
+            with self._starting_lock:  # until the simulation thread applies it: no delete
+                self._starting[task.id] += 1
+
+        def drive(session: LiveSession) -> None:
+            try:
+                session.set_controller(MODE, controller)
+            finally:
+                with self._starting_lock:
+                    self._starting[task.id] -= 1
+
+        return self.live.submit(drive)
 
     def stop(self) -> Future:
         """Stop the teaching controller (queued); the robot stands still in manual mode."""

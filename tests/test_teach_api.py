@@ -257,6 +257,29 @@ def test_a_signal_for_a_task_deleted_meanwhile_is_404_and_stores_nothing(
     assert _value_rows(task_client, task_id) == 0  # not re-created for the deleted task
 
 
+def test_a_task_whose_start_is_not_applied_yet_is_not_deleted(task_client: TestClient) -> None:
+    """A start is queued for the simulation thread; a delete in between would have left the
+    new controller driving a deleted task."""
+    import threading
+
+    teaching, live = teaching_of(task_client), task_client.app.state.live
+    live.start()
+    try:
+        gate = threading.Event()
+        live.submit(lambda s: gate.wait(10))  # the simulation thread is busy meanwhile
+        started = teaching.start(TASK)
+        refused = task_client.delete(f"/api/tasks/{URL_TASK}")
+        gate.set()
+        started.result(10)
+    finally:
+        live.stop()
+    assert refused.status_code == 409
+    assert refused.json()["detail"] == "task 'Room A' is driving the robot: stop it first"
+    assert live.snapshot().mode == MODE
+    task_client.post(f"/api/teach/{URL_TASK}/stop")
+    assert task_client.delete(f"/api/tasks/{URL_TASK}").status_code == 204
+
+
 def test_the_running_task_is_not_deleted_and_is_renamed_running(
     task_client: TestClient,
 ) -> None:
