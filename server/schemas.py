@@ -398,6 +398,9 @@ class TaskOut(BaseModel):
     name: str
     created_at: datetime
     running: bool = Field(description="the teaching controller drives the robot for it now")
+    epsilon: float | None = Field(
+        default=None, description="while running: the controller's exploration now (it decays)"
+    )
 
 
 class TeacherSignalIn(BaseModel):

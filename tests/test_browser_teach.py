@@ -173,7 +173,7 @@ def test_the_teaching_dashboard_teaches_with_keys_and_refuses_a_bad_size(
         expect(page.locator("#message")).to_contain_text(
             "Started Lab (explore 0.5): the robot is in teach mode"
         )
-        expect(page.locator("#running")).to_have_text("the robot is learning Lab")
+        expect(page.locator("#running")).to_have_text("the robot is learning Lab (explore 0.50)")
         expect(page.locator("#plan-views rect.target")).to_have_count(1, timeout=30_000)
         page.click("#stop")
         expect(page.locator("#message")).to_contain_text("Stopped Lab: the robot is in manual mode")

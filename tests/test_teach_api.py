@@ -46,6 +46,7 @@ class StubFields:
     drives the robot nowhere."""
 
     task = TaskInfo(-1, "(stub)", None)
+    epsilon = 0.99
 
     def __init__(self, active: list[int], next_active: list[int], terminal: bool = False):
         self._fields = (np.array(active), np.array(next_active), terminal)
@@ -572,8 +573,20 @@ def test_start_takes_the_exploration_and_refuses_one_out_of_range(
     controller = teaching_of(task_client).controller
     controller.decisions = 1000  # no decay brings it back
     assert controller.epsilon == 0.0
+    assert [(t["running"], t["epsilon"]) for t in task_client.get("/api/tasks").json()] == [
+        (True, 0.0)
+    ]
     stopped = task_client.post(f"/api/teach/{URL_TASK}/stop").json()
     assert stopped == {"task": TASK, "mode": "manual", "epsilon": None}
+    assert task_client.get("/api/tasks").json()[0]["epsilon"] is None
+
+
+def test_the_listed_exploration_decays_while_teaching(task_client: TestClient) -> None:
+    task_client.post(f"/api/teach/{URL_TASK}/start")
+    teaching_of(task_client).controller.decisions = 200  # two epochs of decisions
+    listed = task_client.get("/api/tasks").json()[0]["epsilon"]
+    assert listed == pytest.approx(0.99 * 0.95**2)
+    task_client.post(f"/api/teach/{URL_TASK}/stop")
 
 
 def test_the_controller_draws_from_the_live_runs_seed(task_client: TestClient) -> None:

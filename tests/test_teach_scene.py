@@ -40,6 +40,7 @@ class StubFields:
     """Stands in for the teaching controller: fixed active fields; it drives nowhere."""
 
     task = TaskInfo(-1, "(stub)", None)
+    epsilon = 0.99
 
     def __init__(self, active: list[int], next_active: list[int]):
         self._fields = (np.array(active), np.array(next_active), False)

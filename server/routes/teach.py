@@ -97,7 +97,10 @@ def _event_out(event: TeacherSignal) -> TeacherEventOut:
 def list_tasks(teaching: TeachingDep) -> list[TaskOut]:
     """Every task, oldest first."""
     running = teaching.running_task()
-    return [TaskOut(id=t.id, name=t.name, created_at=t.created_at, running=t.name == running)
+    controller = teaching.controller
+    epsilon = controller.epsilon if running is not None and controller is not None else None
+    return [TaskOut(id=t.id, name=t.name, created_at=t.created_at, running=t.name == running,
+                    epsilon=epsilon if t.name == running else None)
             for t in teaching.list_tasks()]  # fmt: skip
 
 
@@ -124,8 +127,11 @@ def rename_task(task: TaskName, body: TaskRename, teaching: TeachingDep) -> Task
         raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
     except ValueError as error:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, f"name: {error}") from None
-    return TaskOut(id=info.id, name=info.name, created_at=info.created_at,
-                   running=teaching.running_task() == info.name)  # fmt: skip
+    running = teaching.running_task() == info.name
+    controller = teaching.controller
+    epsilon = controller.epsilon if running and controller is not None else None
+    return TaskOut(id=info.id, name=info.name, created_at=info.created_at, running=running,
+                   epsilon=epsilon)  # fmt: skip
 
 
 @tasks_router.delete("/{task}", status_code=status.HTTP_204_NO_CONTENT)

@@ -169,7 +169,10 @@ function renderTasks(tasks) {
   }
   if (state.task) select.value = state.task;
   const running = tasks.find((t) => t.running);
-  $("running").textContent = running ? `the robot is learning ${running.name}` : "not running";
+  $("running").textContent = running
+    ? `the robot is learning ${running.name}` +
+      (running.epsilon != null ? ` (explore ${running.epsilon.toFixed(2)})` : "")
+    : "not running";
   for (const id of ["start", "stop", "delete", "rename", "reward", "punish", "undo"]) {
     $(id).disabled = !state.task;
   }
