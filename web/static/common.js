@@ -20,7 +20,11 @@ async function api(path, options) {
 async function apiWithHeaders(path, options) {
   const response = await fetch(path, options);
   const body = await response.json().catch(() => null);
-  if (!response.ok) throw new Error(errorText(response.status, body));
+  if (!response.ok) {
+    const error = new Error(errorText(response.status, body));
+    error.status = response.status;
+    throw error;
+  }
   return { body, headers: response.headers };
 }
 

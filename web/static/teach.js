@@ -371,8 +371,15 @@ async function poll() {
     await refreshGoals();
     document.body.dataset.ready = "true";
   } catch (error) {
-    say(`Cannot reach the server: ${error.message}`, true);
-    state.waiting = true;
+    if (error.status === 404) {
+      // The chosen task was renamed or deleted meanwhile (here, while this poll was under
+      // way, or in another tab): not a fault; the next poll lists the tasks as they are.
+      state.eventsKey = "";
+      state.goalsFresh = false;
+    } else {
+      say(`Cannot reach the server: ${error.message}`, true);
+      state.waiting = true;
+    }
   } finally {
     polling = false;
   }
