@@ -58,7 +58,7 @@ from core.world.model import World
 from server.live import LiveSession
 from server.teach_controller import EXTRAS_KEY, TeachController, feasible_views
 from storage.db import transaction
-from storage.models import TeacherEvent
+from storage.models import TeacherEvent, TeachTask
 from storage.repositories import (
     add_stored_views,
     add_teacher_event,
@@ -329,9 +329,7 @@ class TeachingService:
     def task(self, name: str) -> TaskInfo:
         """The task named ``name`` (:class:`UnknownTask` if none)."""
         with transaction(self.sessions) as session:
-            row = get_task_by_name(session=session, name=name)
-            if row is None:
-                raise UnknownTask(f"no task named {name!r}")
+            row = _task_row(session, name)
             return TaskInfo(row.id, row.name, row.created_at)
 
     def create_task(self, name: str) -> TaskInfo:
@@ -349,9 +347,7 @@ class TeachingService:
         have; ``DuplicateTask``). Its values and events stay; a running controller goes on
         under the new name."""
         with self._lock, transaction(self.sessions) as session:
-            row = get_task_by_name(session=session, name=name)
-            if row is None:
-                raise UnknownTask(f"no task named {name!r}")
+            row = _task_row(session, name)
             rename_task(session=session, task=row, name=new_name)
             info = TaskInfo(row.id, row.name, row.created_at)
             controller = self.controller
@@ -365,9 +361,7 @@ class TeachingService:
         (:class:`UnknownTask`; :class:`TaskRunning` while it drives the robot;
         ``TaskHasEvents`` once it has a teacher event)."""
         with self._lock, transaction(self.sessions) as session:
-            row = get_task_by_name(session=session, name=name)
-            if row is None:
-                raise UnknownTask(f"no task named {name!r}")
+            row = _task_row(session, name)
             with self._starting_lock:
                 starting = self._starting[row.id] > 0
             if starting or self.running_task() == row.name:
@@ -379,10 +373,17 @@ class TeachingService:
 
     def running_task(self) -> str | None:
         """The name of the task whose controller drives the live robot now, or None."""
+        controller = self.driving_controller()
+        return None if controller is None else controller.task.name
+
+    def driving_controller(self) -> TeachController | None:
+        """The teaching controller if it drives the live robot now (the live mode is
+        teaching's), else None: a stopped one, or one that driving by hand, wandering or
+        navigating replaced, drives nothing (a controller needs a live session)."""
         controller = self.controller
-        if self.live is None or controller is None or self.live.snapshot().mode != MODE:
+        if controller is None or self.live is None or self.live.snapshot().mode != MODE:
             return None
-        return controller.task.name
+        return controller
 
     def values_of(self, task_id: int) -> np.ndarray:
         """(V,) the task's values (read-only; no lock, safe on the simulation thread)."""
@@ -508,10 +509,8 @@ class TeachingService:
         or replaced by driving by hand, wandering or navigating) the views feasible from the
         live panorama now, terminal. A stopped controller's fields are of where it stopped,
         not of where the robot is when the teacher judges it."""
-        controller = self.controller
-        driving = controller is not None and (
-            self.live is None or self.live.snapshot().mode == MODE)  # fmt: skip
-        fields = controller.fields() if driving else None
+        controller = self.driving_controller()
+        fields = controller.fields() if controller is not None else None
         if fields is not None:
             return fields
         return self.scan_live(), np.empty(0, dtype=np.int64), True
@@ -582,6 +581,14 @@ class TeachingService:
 
     def _step(self) -> int:
         return 0 if self.live is None else int(self.live.snapshot().step)
+
+
+def _task_row(session: Session, name: str) -> TeachTask:
+    """The row of the task named ``name`` (:class:`UnknownTask` if none)."""
+    row = get_task_by_name(session=session, name=name)
+    if row is None:
+        raise UnknownTask(f"no task named {name!r}")
+    return row
 
 
 def _signal_of(row: TeacherEvent, task: str) -> TeacherSignal:

@@ -37,8 +37,8 @@ from storage.models import TrainingRun
 from storage.repositories import (
     MAX_PAGE,
     cancel_queued_run,
+    count_labelled_examples,
     get_training_run,
-    labelled_example_ids,
     list_training_epochs,
     list_training_runs,
 )
@@ -74,7 +74,7 @@ def create_job(body: JobCreate, request: Request, runner: JobRunnerDep) -> JobOu
 def trainable_examples(session: SessionDep) -> list[TrainableOut]:
     """Per kind of run, how many labelled examples it would train on, how many it needs, and
     where they come from (declared before ``/{job_id}``)."""
-    return [TrainableOut(kind=kind, labelled=len(labelled_example_ids(session=session, kind=kind)),
+    return [TrainableOut(kind=kind, labelled=count_labelled_examples(session=session, kind=kind),
                          needed=MIN_EXAMPLES, how_to_label=how)
             for kind, how in HOW_TO_LABEL.items()]  # fmt: skip
 

@@ -86,6 +86,19 @@ def _task_or_404(teaching: TeachingService, name: str) -> TaskInfo:
         return teaching.task(name)
 
 
+def _driving(teaching: TeachingService) -> tuple[str, float] | None:
+    """(task name, exploration now) of the controller driving the live robot, or None."""
+    controller = teaching.driving_controller()
+    return None if controller is None else (controller.task.name, controller.epsilon)
+
+
+def _task_out(task: TaskInfo, driving: tuple[str, float] | None) -> TaskOut:
+    """``task`` as the API shows it, running with its exploration if it is ``driving``'s."""
+    running = driving is not None and driving[0] == task.name
+    return TaskOut(id=task.id, name=task.name, created_at=task.created_at, running=running,
+                   epsilon=driving[1] if running else None)  # fmt: skip
+
+
 def _event_out(event: TeacherSignal) -> TeacherEventOut:
     return TeacherEventOut.model_validate(event, from_attributes=True)
 
@@ -96,12 +109,8 @@ def _event_out(event: TeacherSignal) -> TeacherEventOut:
 @tasks_router.get("", response_model=list[TaskOut])
 def list_tasks(teaching: TeachingDep) -> list[TaskOut]:
     """Every task, oldest first."""
-    running = teaching.running_task()
-    controller = teaching.controller
-    epsilon = controller.epsilon if running is not None and controller is not None else None
-    return [TaskOut(id=t.id, name=t.name, created_at=t.created_at, running=t.name == running,
-                    epsilon=epsilon if t.name == running else None)
-            for t in teaching.list_tasks()]  # fmt: skip
+    driving = _driving(teaching)
+    return [_task_out(t, driving) for t in teaching.list_tasks()]
 
 
 @tasks_router.post("", response_model=TaskOut, status_code=status.HTTP_201_CREATED)
@@ -113,7 +122,7 @@ def create_task(body: TaskCreate, teaching: TeachingDep) -> TaskOut:
         raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
     except ValueError as error:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, f"name: {error}") from None
-    return TaskOut(id=task.id, name=task.name, created_at=task.created_at, running=False)
+    return _task_out(task, None)
 
 
 @tasks_router.patch("/{task}", response_model=TaskOut)
@@ -127,11 +136,7 @@ def rename_task(task: TaskName, body: TaskRename, teaching: TeachingDep) -> Task
         raise HTTPException(status.HTTP_409_CONFLICT, str(error)) from None
     except ValueError as error:
         raise HTTPException(status.HTTP_422_UNPROCESSABLE_CONTENT, f"name: {error}") from None
-    running = teaching.running_task() == info.name
-    controller = teaching.controller
-    epsilon = controller.epsilon if running and controller is not None else None
-    return TaskOut(id=info.id, name=info.name, created_at=info.created_at, running=running,
-                   epsilon=epsilon)  # fmt: skip
+    return _task_out(info, _driving(teaching))
 
 
 @tasks_router.delete("/{task}", status_code=status.HTTP_204_NO_CONTENT)

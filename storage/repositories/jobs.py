@@ -44,6 +44,15 @@ def _check_kind(kind: str) -> None:
         raise ValueError(f"unknown training kind {kind!r}; expected one of {TRAINING_KINDS}")
 
 
+def count_labelled_examples(*, session: Session, kind: str) -> int:
+    """How many labelled examples a ``kind`` run would train on (one count query; the ids
+    themselves are :func:`labelled_example_ids`)."""
+    _check_kind(kind)
+    table = EXAMPLE_TABLES[kind]
+    query = select(func.count()).select_from(table).where(table.labelled_at.is_not(None))
+    return int(session.scalar(query) or 0)
+
+
 def labelled_example_ids(
     *, session: Session, kind: str, ids: Sequence[int] | None = None
 ) -> list[int]:

@@ -9,7 +9,7 @@ kept for plots only.
 from __future__ import annotations
 
 import json
-from collections.abc import Sequence
+from collections.abc import Callable, Sequence
 
 import numpy as np
 from sqlalchemy import delete, func, select
@@ -46,15 +46,23 @@ def create_task(*, session: Session, name: str) -> TeachTask:
         DuplicateTask: the name is taken.
     """
     name = checked_task_name(name)
+    row = TeachTask(name=name)
+    _write_name(session, name, lambda: session.add(row))
+    return row
+
+
+def _write_name(session: Session, name: str, write: Callable[[], object]) -> None:
+    """Run ``write``, which gives a task the name ``name``, in a savepoint, unless the name
+    is taken: :class:`DuplicateTask` then, also when a concurrent writer took it meanwhile
+    (the unique index refuses the flush)."""
     if get_task_by_name(session=session, name=name) is not None:
         raise DuplicateTask(f"a task named {name!r} already exists")
-    row = TeachTask(name=name)
     try:
-        with session.begin_nested():  # a concurrent writer may have taken the name meanwhile
-            session.add(row)
+        with session.begin_nested():
+            write()
+            session.flush()
     except IntegrityError:
         raise DuplicateTask(f"a task named {name!r} already exists") from None
-    return row
 
 
 def checked_task_name(name: str) -> str:
@@ -83,16 +91,8 @@ def rename_task(*, session: Session, task: TeachTask, name: str) -> TeachTask:
         DuplicateTask: another task has the name.
     """
     name = checked_task_name(name)
-    if name == task.name:
-        return task
-    if get_task_by_name(session=session, name=name) is not None:
-        raise DuplicateTask(f"a task named {name!r} already exists")
-    try:
-        with session.begin_nested():
-            task.name = name
-            session.flush()
-    except IntegrityError:
-        raise DuplicateTask(f"a task named {name!r} already exists") from None
+    if name != task.name:
+        _write_name(session, name, lambda: setattr(task, "name", name))
     return task
 
 

@@ -38,12 +38,16 @@ function errorText(status, body) {
   return `${status}: ${detail ?? "request failed"}`;
 }
 
-function post(path, body) {
+function send(method, path, body) {
   return api(path, {
-    method: "POST",
+    method,
     headers: { "Content-Type": "application/json" },
     body: JSON.stringify(body ?? {}),
   });
+}
+
+function post(path, body) {
+  return send("POST", path, body);
 }
 
 function say(text, bad) {

@@ -3,7 +3,7 @@
 // Reads GET /api/map once, then polls /api/views, /api/robot and /api/tasks; teaches with
 // POST /api/teach/{task}/reward|punish|undo|start|stop; creates tasks with POST /api/tasks,
 // renames them with PATCH and deletes one never taught with DELETE /api/tasks/{task}.
-// Helpers ($, svg, api, post, say) are in common.js.
+// Helpers ($, svg, api, send, post, say) are in common.js.
 "use strict";
 
 const POLL_MS = 1000;
@@ -235,6 +235,12 @@ async function refreshGoals() {
 
 // ------------------------------------------------------------------ actions
 
+function forgetShown() {
+  // Another task, or this one renamed or deleted: its signals and goal views are read anew.
+  state.eventsKey = "";
+  state.goalsFresh = false;
+}
+
 function size() {
   return Number($("size").value);
 }
@@ -288,15 +294,10 @@ async function renameTask() {
   const name = $("new-task").value.trim();
   if (!name) return say("Type the task's new name in the name field first.", true);
   try {
-    const task = await api(`/api/tasks/${encodeURIComponent(state.task)}`, {
-      method: "PATCH",
-      headers: { "Content-Type": "application/json" },
-      body: JSON.stringify({ name }),
-    });
+    const task = await send("PATCH", `/api/tasks/${encodeURIComponent(state.task)}`, { name });
     say(`Renamed ${state.task} to ${task.name}; its values and signals stay.`);
     state.task = task.name;
-    state.eventsKey = "";
-    state.goalsFresh = false;
+    forgetShown();
     $("new-task").value = "";
   } catch (error) {
     say(error.message, true);
@@ -312,8 +313,7 @@ async function deleteTask() {
     await api(`/api/tasks/${encodeURIComponent(name)}`, { method: "DELETE" });
     say(`Deleted task ${name}.`);
     state.task = null;
-    state.eventsKey = "";
-    state.goalsFresh = false;
+    forgetShown();
   } catch (error) {
     say(error.message, true);
   }
@@ -332,8 +332,7 @@ function wire() {
   });
   $("task").addEventListener("change", () => {
     state.task = $("task").value || null;
-    state.eventsKey = "";
-    state.goalsFresh = false;
+    forgetShown();
     poll();
   });
   document.addEventListener("keydown", (e) => {
@@ -374,8 +373,7 @@ async function poll() {
     if (error.status === 404) {
       // The chosen task was renamed or deleted meanwhile (here, while this poll was under
       // way, or in another tab): not a fault; the next poll lists the tasks as they are.
-      state.eventsKey = "";
-      state.goalsFresh = false;
+      forgetShown();
     } else {
       say(`Cannot reach the server: ${error.message}`, true);
       state.waiting = true;
