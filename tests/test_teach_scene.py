@@ -185,6 +185,48 @@ def test_a_rename_or_delete_through_the_api_lays_the_folder_out_again(scene: Sce
     assert colors[2, 0, 1] > colors[2, 0, 0]
 
 
+def test_the_folder_renames_a_task_and_deletes_only_one_never_taught(
+    scene: SceneAdapter,
+) -> None:
+    panel = scene.wait_teach()
+    teaching = panel.teaching
+    press(panel.rename)
+    assert "Create a task first" in panel.status.content
+    for name in ("Room A", "Lab"):
+        panel.new_task.value = name
+        press(panel.create)
+    panel.task.value = "Lab"
+    drive_with(teaching, StubFields([2], [2]))
+    press(panel.reward)  # Lab is taught
+
+    panel.new_task.value = "Room A"  # taken
+    press(panel.rename)
+    assert "**Not renamed:**" in panel.status.content and "Room A" in panel.status.content
+    panel.new_task.value = "   "
+    press(panel.rename)
+    assert "**Not renamed:**" in panel.status.content
+    assert [t.name for t in teaching.list_tasks()] == ["Room A", "Lab"]
+
+    panel.new_task.value = "The Lab"
+    press(panel.rename)
+    assert panel.status.content == "Renamed **Lab** to **The Lab**."
+    assert panel.task.options == ("Room A", "The Lab") and panel.task.value == "The Lab"
+    assert panel.new_task.value == ""
+    assert teaching.all_values()["The Lab"][2] > 0.5  # its values came with it (0.9)
+
+    press(panel.delete)  # taught: refused, and nothing is lost
+    assert "**Not deleted:**" in panel.status.content
+    assert "teacher event" in panel.status.content
+    assert [t.name for t in teaching.list_tasks()] == ["Room A", "The Lab"]
+    assert teaching.events("The Lab")[1] == 1
+
+    panel.task.value = "Room A"  # never taught: a typo may go
+    press(panel.delete)
+    assert panel.status.content == "Deleted task **Room A**."
+    assert [t.name for t in teaching.list_tasks()] == ["The Lab"]
+    assert panel.task.options == ("The Lab",) and panel.task.value == "The Lab"
+
+
 def test_start_and_stop_drive_the_live_robot(scene: SceneAdapter) -> None:
     panel = scene.wait_teach()
     panel.new_task.value = "Room B"

@@ -14,10 +14,10 @@
 - While the teaching controller drives, the feasible views of its last decision get a
   yellow disc (``/world/views/feasible``) and the chosen target a red ball
   (``/world/views/target``), from ``LiveState.extras["teach"]``.
-- The Teach folder: pick or create a task, Start / Stop, Reward and Punish with a size
-  slider, Undo last, a status line, and the *goal view*: the panorama of the view the
-  selected task values most (once some value is above :data:`GOAL_MIN_VALUE`), what the
-  task's goal looks like.
+- The Teach folder: pick or create a task, rename it, delete it while it was never taught,
+  Start / Stop, Reward and Punish with a size slider, Undo last, a status line, and the
+  *goal view*: the panorama of the view the selected task values most (once some value is
+  above :data:`GOAL_MIN_VALUE`), what the task's goal looks like.
 
 The app hands in a ``teaching`` object (:class:`Teaching`, in practice
 :class:`server.teaching.TeachingService`). Its methods run on viser's callback threads:
@@ -88,6 +88,8 @@ class Teaching(Protocol):
     def views(self) -> ViewTable: ...
     def all_values(self) -> dict[str, np.ndarray]: ...
     def create_task(self, name: str) -> Any: ...
+    def rename_task(self, name: str, new_name: str) -> Any: ...
+    def delete_task(self, name: str) -> None: ...
     def start(self, name: str, seed: int | None = None, epsilon: float | None = None) -> Any: ...
     def stop(self) -> Any: ...
     def reward(self, name: str, size: float) -> Any: ...
@@ -200,6 +202,12 @@ class TeachPanel:
                                          hint="The task the signals teach")  # fmt: skip
             self.new_task = gui.add_text("New task", "", hint="A name, e.g. Room A")
             self.create = gui.add_button("Create", icon=viser.Icon.PLUS)
+            self.rename = gui.add_button("Rename", icon=viser.Icon.PENCIL,
+                                         hint="Give the selected task the name in New task: "
+                                         "its values and signals stay")  # fmt: skip
+            self.delete = gui.add_button("Delete", icon=viser.Icon.TRASH,
+                                         hint="Delete the selected task, only if it was never "
+                                         "taught (a typo): signals are kept for good")  # fmt: skip
             self.start = gui.add_button("Start", icon=viser.Icon.PLAYER_PLAY,
                                         hint="The robot moves by the policy")  # fmt: skip
             self.explore = gui.add_slider(
@@ -219,6 +227,8 @@ class TeachPanel:
         self._goal_shown: tuple[str, int] | None = None
         self.task.on_update(lambda _: self.refresh_goal(self._values))
         self.create.on_click(lambda _: self.create_task())
+        self.rename.on_click(lambda _: self.rename_task())
+        self.delete.on_click(lambda _: self.delete_task())
         self.start.on_click(lambda _: self.start_teaching())
         self.stop.on_click(lambda _: self.stop_teaching())
         self.reward.on_click(lambda _: self.give("reward"))
@@ -244,6 +254,37 @@ class TeachPanel:
         self.new_task.value = ""
         self.status.content = f"Created task **{name}**."
         return name
+
+    def rename_task(self) -> str | None:
+        """Give the selected task the name in "New task" and keep it selected."""
+        name = self._task_or_say()
+        if name is None:
+            return None
+        new_name = str(self.new_task.value).strip()
+        try:
+            self.teaching.rename_task(name, new_name)
+        except Exception as exc:  # ValueError (a bad name), DuplicateTask, UnknownTask
+            self.status.content = f"**Not renamed:** {_message(exc)}"
+            return None
+        self.refresh_values()
+        self.task.value = new_name
+        self.new_task.value = ""
+        self.status.content = f"Renamed **{name}** to **{new_name}**."
+        return new_name
+
+    def delete_task(self) -> bool:
+        """Delete the selected task if it was never taught (the storage refuses otherwise)."""
+        name = self._task_or_say()
+        if name is None:
+            return False
+        try:
+            self.teaching.delete_task(name)
+        except Exception as exc:  # TaskHasEvents, TaskRunning, UnknownTask
+            self.status.content = f"**Not deleted:** {_message(exc)}"
+            return False
+        self.refresh_values()
+        self.status.content = f"Deleted task **{name}**."
+        return True
 
     def start_teaching(self) -> None:
         name = self._task_or_say()
