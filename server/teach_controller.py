@@ -3,7 +3,8 @@
 At every decision it takes the live panorama, finds the feasible stored views
 (:func:`feasible_views`), chooses a target among them by epsilon-rejection with the task's
 values, turns towards the target's estimated direction and moves a fixed step (by
-odometry). A new target is chosen only at the border of an area, as in the paper and in
+odometry), sliding along a wall or door frame it bumps into (:mod:`core.views.homing`). A
+new target is chosen only at the border of an area, as in the paper and in
 :mod:`core.views.training`: while the feasible set stays the same and the target is still
 ahead, the robot keeps homing on it with a fresh direction. With ``memory`` (the default of
 :class:`server.teaching.TeachConfig`) a target it abandons for another is left out of the
@@ -33,7 +34,7 @@ from typing import TYPE_CHECKING
 
 import numpy as np
 
-from core.geometry import wrap_angle
+from core.views.homing import Homing
 from core.views.memory import TripMemory, prefer_others
 from core.views.posediff import PanoramaFeatures, PoseDiff, extract_features
 from core.views.scan import StoredViewIndex, scan
@@ -119,6 +120,7 @@ class TeachController:
         self._due = True
         self._pending: _PendingScan | None = None
         self.memory = TripMemory(1, len(self.views.ids)) if self.config.memory else None
+        self.homing = Homing(self.config.homing())
 
     @property
     def epsilon(self) -> float:
@@ -154,18 +156,13 @@ class TeachController:
             if pending.lag == 0:
                 self._pending = None
                 self._apply(session, pending.found.result(), pending.odometry)
-        cfg = self.config
         if self.target is None:
             if self._scans == 0:
                 return (0.0, 0.0)  # the first scan is under way
             return session.wanderer.act(obs)  # explore until some view is feasible
         if bumped:
-            self._due = True
-            return (-0.1, 0.0)
-        error = float(wrap_angle(self._bearing_goal - float(odom[2])))
-        omega = float(np.clip(cfg.turn_gain * error, -cfg.max_turn, cfg.max_turn))
-        v = cfg.speed if abs(error) < cfg.aligned_rad else 0.0
-        return (v, omega)
+            self._due = True  # look again; meanwhile slide along what it bumped into
+        return self.homing.act(float(odom[2]), self._bearing_goal, obs["bumpers"])
 
     def decide(self, session: LiveSession, odom: np.ndarray) -> None:
         """Scan the live panorama now, choose a target, publish ``extras["teach"]``."""

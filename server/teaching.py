@@ -50,6 +50,7 @@ from sqlalchemy.orm import Session, sessionmaker
 
 from core.views.capture import CaptureSet, capture_digest, capture_grid, stored_view_layout
 from core.views.estimates import CaptureEstimates
+from core.views.homing import HomingConfig
 from core.views.posediff import ESTIMATOR_VERSION, extract_features
 from core.views.scan import StoredViewIndex
 from core.views.td import td_update
@@ -128,7 +129,14 @@ class TeachConfig:
     turn_gain: float = 2.0  # turn rate per radian of heading error, 1/s
     max_turn: float = 1.0  # rad/s
     aligned_rad: float = 0.35  # move forward only when facing the target this well
+    slide_steps: int = 15  # after a bump, steps along the obstacle (core.views.homing; 0: none)
+    slide_memory_steps: int = 60  # a bump this soon after the last slides the same way
     memory: bool = True  # an abandoned target waits ABANDON_STEPS decisions (core.views.memory)
+
+    def homing(self) -> HomingConfig:
+        """How the controller drives towards its target (:mod:`core.views.homing`)."""
+        return HomingConfig(self.speed, self.turn_gain, self.max_turn, self.aligned_rad,
+                            self.slide_steps, self.slide_memory_steps)  # fmt: skip
 
 
 @dataclass(frozen=True)

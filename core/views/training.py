@@ -40,6 +40,7 @@ __all__ = [
     "destination_mask",
     "decision_due",
     "greedy_success",
+    "path_lengths",
     "planner_values",
     "reachable",
     "target_candidates",
@@ -313,6 +314,25 @@ def reachable(world: ViewWorld, dest: np.ndarray, *, wander: bool = True) -> np.
         reach = grown
 
 
+def path_lengths(xy: np.ndarray, neighbors: np.ndarray, dest: np.ndarray) -> np.ndarray:
+    """(N,) metres from each grid pose to the nearest pose in ``dest`` over the neighbour
+    links (inf where none leads there).
+
+    Args:
+        xy: (N, 2) positions, m; neighbors: (N, K) int64 neighbour indices, -1 padded.
+        dest: (N,) bool, poses inside the destination.
+    """
+    dist = np.where(dest, 0.0, np.inf)
+    valid, hop = neighbors >= 0, np.maximum(neighbors, 0)
+    step = np.where(valid, np.linalg.norm(xy[hop] - xy[:, None], axis=2), np.inf)  # (N, K)
+    while True:  # Bellman-Ford over the lattice: at most N rounds, a few dozen in practice
+        via = (dist[hop] + step).min(axis=1)
+        better = np.minimum(dist, via)
+        if np.array_equal(better, dist):
+            return dist
+        dist = better
+
+
 def planner_values(world: ViewWorld, dest: np.ndarray) -> np.ndarray:
     """(V,) values a planner with the map would give: minus each stored view's shortest
     path (metres, over the grid's neighbour links) to the destination.
@@ -324,17 +344,7 @@ def planner_values(world: ViewWorld, dest: np.ndarray) -> np.ndarray:
         dest: (N,) bool, poses inside the destination.
     """
     xy = world.capture.poses[:, :2]
-    nb = world.capture.neighbors
-    dist = np.where(dest, 0.0, np.inf)
-    valid, hop = nb >= 0, np.maximum(nb, 0)
-    step = np.where(valid, np.linalg.norm(xy[hop] - xy[:, None], axis=2), np.inf)  # (N, K)
-    while True:  # Bellman-Ford over the lattice: at most N rounds, a few dozen in practice
-        via = (dist[hop] + step).min(axis=1)
-        better = np.minimum(dist, via)
-        if np.array_equal(better, dist):
-            break
-        dist = better
-    return -dist[world.views]
+    return -path_lengths(xy, world.capture.neighbors, dest)[world.views]
 
 
 def train_task(
