@@ -59,6 +59,21 @@ def test_after_a_bump_it_backs_off_then_slides_along_the_obstacle_on_the_goals_s
     assert omega == pytest.approx(config.max_turn) and v == 0.0
 
 
+def test_a_bump_behind_is_not_backed_into_the_robot_slides_off_at_once() -> None:
+    """Backing off from a wall behind the robot pressed it on for good (a trace stood 2,056
+    of 3,000 steps in contact inside room A): it turns along the wall instead."""
+    config = HomingConfig(slide_steps=5)
+    homing = Homing(config)
+    v, omega = homing.act(0.0, 0.2, _bump(4))  # the wall behind, the goal nearly ahead
+    assert v >= 0.0 and homing.sliding
+    # the tangent nearer the goal (ahead-left), leaning off the wall: 75 degrees left
+    assert homing.side == -1
+    assert homing.slide_goal == pytest.approx(np.pi - np.pi / 2 - SLIDE_TILT_RAD)
+    assert omega == pytest.approx(config.max_turn)
+    v, omega = homing.act(0.0, 0.2, _bump(3))  # behind-left: still no backing
+    assert v >= 0.0
+
+
 def test_a_bump_soon_after_keeps_the_side_and_a_late_one_chooses_again() -> None:
     homing = Homing(HomingConfig(slide_steps=2, slide_memory_steps=10))
     homing.act(0.0, 0.5, _bump(0))  # wall ahead, goal to the left: slide left

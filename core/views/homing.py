@@ -5,10 +5,11 @@ target view, from the panoramas. It turns towards that bearing and drives; the s
 line to a view inside a room often clips the door frame, and the robot then pressed into the
 jamb, backed off a centimetre, scanned, chose the same view and pressed again: a trace
 on the built-in map stood 80 decisions at the Lab's west door. :class:`Homing` adds what a
-robot can do from its bumpers alone: after a bump it slides along the obstacle, on the side
-of the tangent nearer the target, for :attr:`HomingConfig.slide_steps` steps, and keeps
-that side while the bumps follow one another, so it follows a wall or a frame round to the
-opening. It reads the odometric heading, the bumpers and the target's bearing, nothing else.
+robot can do from its bumpers alone: after a bump it backs off (if the bump was ahead, never
+into a wall behind it) and slides along the obstacle, on the side of the tangent nearer the
+target, for :attr:`HomingConfig.slide_steps` steps, and keeps that side while the bumps
+follow one another, so it follows a wall or a frame round to the opening. It reads the
+odometric heading, the bumpers and the target's bearing, nothing else.
 """
 
 from __future__ import annotations
@@ -64,7 +65,7 @@ class Homing:
         self.config = config or HomingConfig()
         self.slide_goal = 0.0  # odometric heading along the obstacle last bumped, rad
         self.slide_left = 0  # steps left sliding along it
-        self.side = 0  # +1: the obstacle on the right (the robot turned left); -1; 0: none yet
+        self.side = 0  # +1: slides at the contact's bearing + 90 degrees, -1: at - 90; 0: none yet
         self._since_bump = 0
 
     @property
@@ -83,8 +84,10 @@ class Homing:
         cfg = self.config
         self._since_bump += 1
         if np.any(bumpers):
-            self._bumped(heading, goal, bumpers)
-            return (BACKOFF_SPEED, 0.0)
+            contact = self._bumped(heading, goal, bumpers)
+            if np.cos(contact) > 0.0:  # hit ahead: back off first
+                return (BACKOFF_SPEED, 0.0)
+            # hit behind or beside: backing would press on; slide from this step on
         if self.slide_left > 0:
             self.slide_left -= 1
             goal = self.slide_goal
@@ -93,9 +96,10 @@ class Homing:
         v = cfg.speed if abs(error) < cfg.aligned_rad else 0.0
         return (v, omega)
 
-    def _bumped(self, heading: float, goal: float, bumpers: np.ndarray) -> None:
+    def _bumped(self, heading: float, goal: float, bumpers: np.ndarray) -> float:
         """Head along the obstacle: the contact's tangent on the side nearer the goal (kept
-        from the last bump when it was recent), turned :data:`SLIDE_TILT_RAD` off it."""
+        from the last bump when it was recent), turned :data:`SLIDE_TILT_RAD` off it.
+        Returns the contact's bearing (robot frame, rad)."""
         cfg = self.config
         contact = contact_bearing(bumpers)
         if self.side == 0 or self._since_bump > cfg.slide_memory_steps:
@@ -106,3 +110,4 @@ class Homing:
         self.slide_goal = heading + contact + self.side * (np.pi / 2 + SLIDE_TILT_RAD)
         self.slide_left = cfg.slide_steps
         self._since_bump = 0
+        return contact
