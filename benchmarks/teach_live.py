@@ -25,6 +25,9 @@ the room.
   ``--epoch-decisions`` decisions, each from a random start, with the exploration decaying
   from 0.99 as in the paper (alpha stays the live app's 0.9); then the same trials as above.
 
+``--slide-steps 0`` drives as the controller did before it slid along what it bumps into
+(:mod:`core.views.homing`), for comparison.
+
 Each failing trial costs about 40 s on a 2-core machine (150 decisions of scans), so the
 defaults take 10-15 minutes for the three rooms.
 """
@@ -53,7 +56,7 @@ from core.world import load_world  # noqa: E402
 from core.world.model import World  # noqa: E402
 from server.live import LiveSession  # noqa: E402
 from server.teach_controller import EXTRAS_KEY  # noqa: E402
-from server.teaching import TeachingService  # noqa: E402
+from server.teaching import TeachConfig, TeachingService  # noqa: E402
 from storage.db import transaction  # noqa: E402
 from storage.repositories import create_task, ensure_task_values  # noqa: E402
 
@@ -157,19 +160,22 @@ def _teach(live, teaching, world, task: str, teacher: EmulatedTeacher, epochs: i
 
 
 def run(rooms: list[str], starts: int, decisions: int, teach_epochs: int,
-        epoch_decisions: int, seed: int) -> dict:  # fmt: skip
-    """All figures, as a dict: per room, the homing trials (and the taught ones)."""
+        epoch_decisions: int, seed: int, config: TeachConfig | None = None) -> dict:  # fmt: skip
+    """All figures, as a dict: per room, the homing trials (and the taught ones), with the
+    live app's controller (``config``: its :class:`TeachConfig`, the app's by default)."""
     world = load_world()
     xy = np.asarray(world.nodes.xy, dtype=np.float64)
     neighbors = lattice_neighbors(world, xy)
-    out: dict = {"starts": starts, "decisions": decisions, "seed": seed, "rooms": {}}
+    config = config or TeachConfig()
+    out: dict = {"starts": starts, "decisions": decisions, "seed": seed,
+                 "slide_steps": config.slide_steps, "rooms": {}}  # fmt: skip
     for room in rooms:
         teacher = EmulatedTeacher(world, room)
         with tempfile.TemporaryDirectory() as tmp:
             engine, sessions, map_id = _new_database(Path(tmp) / "live.sqlite", world)
             try:
                 live = LiveSession(world, seed=seed)
-                teaching = TeachingService(sessions, map_id, world, live)
+                teaching = TeachingService(sessions, map_id, world, live, config)
                 views = teaching.views()
                 dest = np.array([world.room_at(p + 1e-6) == room for p in xy])
                 at = [int(np.argmin(np.linalg.norm(xy - p[:2], axis=1))) for p in views.poses]
@@ -209,10 +215,13 @@ def main() -> None:
                     help="epochs of the emulated teacher before the taught trials (0: none)")
     ap.add_argument("--epoch-decisions", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
+    ap.add_argument("--slide-steps", type=int, default=TeachConfig.slide_steps,
+                    help="steps along an obstacle after a bump (0: only back off, as before)")
     args = ap.parse_args()
+    config = TeachConfig(slide_steps=args.slide_steps)
     with contextlib.redirect_stdout(sys.stderr):  # keep stdout for the figures
         res = run(args.rooms.split(","), args.starts, args.decisions, args.teach_epochs,
-                  args.epoch_decisions, args.seed)  # fmt: skip
+                  args.epoch_decisions, args.seed, config)  # fmt: skip
     if args.json:
         print(json.dumps(res))
         return
