@@ -26,7 +26,8 @@ the room.
   from 0.99 as in the paper (alpha stays the live app's 0.9); then the same trials as above.
 
 ``--slide-steps 0`` drives as the controller did before it slid along what it bumps into
-(:mod:`core.views.homing`), for comparison.
+(:mod:`core.views.homing`), ``--track-min-inliers 0`` drops its target whenever one scan
+finds it infeasible, as before it kept it with fewer inliers; for comparison.
 
 Each failing trial costs about 40 s on a 2-core machine (150 decisions of scans), so the
 defaults take 10-15 minutes for the three rooms.
@@ -168,7 +169,8 @@ def run(rooms: list[str], starts: int, decisions: int, teach_epochs: int,
     neighbors = lattice_neighbors(world, xy)
     config = config or TeachConfig()
     out: dict = {"starts": starts, "decisions": decisions, "seed": seed,
-                 "slide_steps": config.slide_steps, "rooms": {}}  # fmt: skip
+                 "slide_steps": config.slide_steps,
+                 "track_min_inliers": config.track_min_inliers, "rooms": {}}  # fmt: skip
     for room in rooms:
         teacher = EmulatedTeacher(world, room)
         with tempfile.TemporaryDirectory() as tmp:
@@ -217,8 +219,10 @@ def main() -> None:
     ap.add_argument("--seed", type=int, default=0)
     ap.add_argument("--slide-steps", type=int, default=TeachConfig.slide_steps,
                     help="steps along an obstacle after a bump (0: only back off, as before)")
+    ap.add_argument("--track-min-inliers", type=int, default=TeachConfig.track_min_inliers,
+                    help="inliers that keep the target feasible (0: no hysteresis, as before)")
     args = ap.parse_args()
-    config = TeachConfig(slide_steps=args.slide_steps)
+    config = TeachConfig(slide_steps=args.slide_steps, track_min_inliers=args.track_min_inliers)
     with contextlib.redirect_stdout(sys.stderr):  # keep stdout for the figures
         res = run(args.rooms.split(","), args.starts, args.decisions, args.teach_epochs,
                   args.epoch_decisions, args.seed, config)  # fmt: skip

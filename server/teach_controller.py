@@ -9,8 +9,10 @@ new target is chosen only at the border of an area, as in the paper and in
 ahead, the robot keeps homing on it with a fresh direction. With ``memory`` (the default of
 :class:`server.teaching.TeachConfig`) a target it abandons for another is left out of the
 candidates for :data:`~core.views.memory.ABANDON_STEPS` decisions while others remain, as in
-the emulation (:mod:`core.views.memory`). While nothing is feasible it wanders and looks
-again every few steps.
+the emulation (:mod:`core.views.memory`). Unlike the emulation, the live target stays
+feasible while it passes with fewer inliers (``track_min_inliers``): live, a view's inlier
+count flickers around the threshold with the robot's heading. While nothing is feasible it
+wanders and looks again every few steps.
 
 **The scan runs beside the simulation.** Verifying all 43 stored views takes about 120 ms,
 more than one step at 10 Hz, so :meth:`TeachController.act` renders the panorama on the
@@ -36,7 +38,7 @@ import numpy as np
 
 from core.views.homing import Homing
 from core.views.memory import TripMemory, prefer_others
-from core.views.posediff import PanoramaFeatures, PoseDiff, extract_features
+from core.views.posediff import PanoramaFeatures, PoseDiff, extract_features, pose_difference
 from core.views.scan import StoredViewIndex, scan
 from core.views.td import epsilon_rejection
 from server.live import LiveSession
@@ -167,7 +169,7 @@ class TeachController:
     def decide(self, session: LiveSession, odom: np.ndarray) -> None:
         """Scan the live panorama now, choose a target, publish ``extras["teach"]``."""
         self._pending = None
-        found = self._scan(extract_features(session.sim.render_panorama()))
+        found = self._scan(extract_features(session.sim.render_panorama()), self.target)
         self._apply(session, found, odom)
         self._due = False
 
@@ -180,12 +182,24 @@ class TeachController:
         moved = float(np.hypot(*(odom[:2] - self._origin)))
         return bumped or moved >= cfg.step_m or self._steps >= cfg.max_decision_steps
 
-    def _scan(self, features: PanoramaFeatures) -> dict[int, PoseDiff]:
-        return feasible_views(features, self.views.index, self.config.top_k)
+    def _scan(self, features: PanoramaFeatures, target: int | None) -> dict[int, PoseDiff]:
+        """The feasible views, and the ``target`` too while it passes the feasibility test
+        with ``track_min_inliers`` inliers (hysteresis: the inlier count of a view a few
+        metres off sits near :data:`~core.views.posediff.MIN_INLIERS` and flickers with the
+        heading, and a target that drops out for one scan sent the robot back the way it
+        came)."""
+        found = feasible_views(features, self.views.index, self.config.top_k)
+        track = self.config.track_min_inliers
+        if target is not None and target not in found and track > 0:
+            d = pose_difference(self.views.index.features[target], features, min_inliers=track)
+            if d.feasible:
+                found[target] = d
+        return found
 
     def _start_scan(self, session: LiveSession, odom: np.ndarray) -> _PendingScan:
         panorama = session.sim.render_panorama()  # the sim's state: on this thread
-        found = _scans().submit(lambda: self._scan(extract_features(panorama)))
+        target = self.target
+        found = _scans().submit(lambda: self._scan(extract_features(panorama), target))
         lag = lag_steps(self.config.scan_lag_s, session.rate_hz)
         self._pending = _PendingScan(found, odom.copy(), lag)
         self._due = False

@@ -132,6 +132,9 @@ class TeachConfig:
     slide_steps: int = 15  # after a bump, steps along the obstacle (core.views.homing; 0: none)
     slide_memory_steps: int = 60  # a bump this soon after the last slides the same way
     memory: bool = True  # an abandoned target waits ABANDON_STEPS decisions (core.views.memory)
+    # the target stays feasible while its pose difference passes with this many inliers
+    # (MIN_INLIERS, 24, for the others): hysteresis against flicker; 0: off, as in the emulation
+    track_min_inliers: int = 16
 
     def homing(self) -> HomingConfig:
         """How the controller drives towards its target (:mod:`core.views.homing`)."""

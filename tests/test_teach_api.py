@@ -8,6 +8,7 @@ Where a test needs known active fields it installs a stub in place of the contro
 
 from __future__ import annotations
 
+import dataclasses
 from collections.abc import Callable, Iterator
 from pathlib import Path
 
@@ -19,12 +20,12 @@ from sqlalchemy import Engine
 import server.teaching as server_teaching
 from core.views.capture import CaptureSet, capture_grid, stored_view_layout
 from core.views.estimates import CaptureEstimates
-from core.views.posediff import PoseDiff
+from core.views.posediff import MIN_INLIERS, PoseDiff, extract_features, pose_difference
 from core.world import load_world
 from core.world.model import World, map_digest
 from server.app import create_app
 from server.settings import Settings
-from server.teach_controller import lag_steps
+from server.teach_controller import TeachController, lag_steps
 from server.teaching import (
     EXTRAS_KEY,
     MODE,
@@ -672,6 +673,44 @@ def test_the_controller_does_not_go_back_to_a_target_it_abandoned(
     assert second is not None and second != first
     assert controller.memory.cooldown[0, first] == ABANDON_STEPS - 1
     assert decide_afresh() not in (first, None)
+
+
+def test_the_target_stays_feasible_while_it_passes_with_fewer_inliers(
+    task_client: TestClient,
+) -> None:
+    """Hysteresis: at a pose where a stored view's pose difference has between
+    track_min_inliers and MIN_INLIERS inliers, the scan counts it only while it is the
+    target; a scan with the tracking off, or with another target, leaves it out."""
+    teaching, live, views, controller = _started_controller(task_client)
+    track = teaching.config.track_min_inliers
+    assert 0 < track < MIN_INLIERS
+    world = teaching.world
+    found = None
+    for k in range(len(views)):  # a pose 1.5-3 m off a view where it passes only loosely
+        for dx, dy in ((2.0, 0.0), (-2.0, 0.0), (0.0, 2.0), (0.0, -2.0), (3.0, 0.0), (1.5, 0.0)):
+            xy = views.poses[k, :2] + (dx, dy)
+            if world.room_at(xy + 1e-6) is None:
+                continue
+            pose = np.array([*xy, 0.7])
+            live.call(lambda s, p=pose: s.sim.teleport(p))
+            here = extract_features(live.call(lambda s: s.sim.render_panorama()))
+            strict = pose_difference(views.index.features[k], here)
+            loose = pose_difference(views.index.features[k], here, min_inliers=track)
+            if loose.feasible and not strict.feasible:
+                found = (k, here)
+                break
+        if found is not None:
+            break
+    else:
+        pytest.fail("no pose where a view passes with fewer inliers only")
+    k, here = found
+    assert k in controller._scan(here, k)  # the target: kept
+    assert k not in controller._scan(here, None)  # no target: as the emulation's areas
+    other = (k + 1) % len(views)
+    assert k not in controller._scan(here, other)
+    teaching.config = dataclasses.replace(teaching.config, track_min_inliers=0)
+    untracked = TeachController(teaching, controller.task, np.random.default_rng(0))
+    assert k not in untracked._scan(here, k)
 
 
 # ---------------------------------------------------------------- the view database
