@@ -51,6 +51,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 from bench_teach import _new_database  # noqa: E402  (this folder)
 
 from core.views.capture import lattice_neighbors  # noqa: E402
+from core.views.homing import HomingConfig  # noqa: E402
 from core.views.teacher import EmulatedTeacher  # noqa: E402
 from core.views.training import path_lengths  # noqa: E402
 from core.world import load_world  # noqa: E402
@@ -169,7 +170,7 @@ def run(rooms: list[str], starts: int, decisions: int, teach_epochs: int,
     neighbors = lattice_neighbors(world, xy)
     config = config or TeachConfig()
     out: dict = {"starts": starts, "decisions": decisions, "seed": seed,
-                 "slide_steps": config.slide_steps,
+                 "slide_steps": config.homing.slide_steps,
                  "track_min_inliers": config.track_min_inliers, "rooms": {}}  # fmt: skip
     for room in rooms:
         teacher = EmulatedTeacher(world, room)
@@ -217,12 +218,13 @@ def main() -> None:
                     help="epochs of the emulated teacher before the taught trials (0: none)")
     ap.add_argument("--epoch-decisions", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--slide-steps", type=int, default=TeachConfig.slide_steps,
+    ap.add_argument("--slide-steps", type=int, default=HomingConfig.slide_steps,
                     help="steps along an obstacle after a bump (0: only back off, as before)")
     ap.add_argument("--track-min-inliers", type=int, default=TeachConfig.track_min_inliers,
                     help="inliers that keep the target feasible (0: no hysteresis, as before)")
     args = ap.parse_args()
-    config = TeachConfig(slide_steps=args.slide_steps, track_min_inliers=args.track_min_inliers)
+    config = TeachConfig(homing=HomingConfig(slide_steps=args.slide_steps),
+                         track_min_inliers=args.track_min_inliers)
     with contextlib.redirect_stdout(sys.stderr):  # keep stdout for the figures
         res = run(args.rooms.split(","), args.starts, args.decisions, args.teach_epochs,
                   args.epoch_decisions, args.seed, config)  # fmt: skip

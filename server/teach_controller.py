@@ -122,7 +122,7 @@ class TeachController:
         self._due = True
         self._pending: _PendingScan | None = None
         self.memory = TripMemory(1, len(self.views.ids)) if self.config.memory else None
-        self.homing = Homing(self.config.homing())
+        self.homing = Homing(self.config.homing)
 
     @property
     def epsilon(self) -> float:

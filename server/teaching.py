@@ -125,21 +125,11 @@ class TeachConfig:
     step_m: float = 0.5  # the fixed step towards the target, metres of odometry
     max_decision_steps: int = 40  # simulator steps before deciding again anyway
     rescan_steps: int = 5  # steps between scans while nothing is feasible (wandering)
-    speed: float = 0.3  # forward speed, m/s
-    turn_gain: float = 2.0  # turn rate per radian of heading error, 1/s
-    max_turn: float = 1.0  # rad/s
-    aligned_rad: float = 0.35  # move forward only when facing the target this well
-    slide_steps: int = 15  # after a bump, steps along the obstacle (core.views.homing; 0: none)
-    slide_memory_steps: int = 60  # a bump this soon after the last slides the same way
+    homing: HomingConfig = HomingConfig()  # speed, turning, sliding along obstacles
     memory: bool = True  # an abandoned target waits ABANDON_STEPS decisions (core.views.memory)
     # the target stays feasible while its pose difference passes with this many inliers
     # (MIN_INLIERS, 24, for the others): hysteresis against flicker; 0: off, as in the emulation
     track_min_inliers: int = 16
-
-    def homing(self) -> HomingConfig:
-        """How the controller drives towards its target (:mod:`core.views.homing`)."""
-        return HomingConfig(self.speed, self.turn_gain, self.max_turn, self.aligned_rad,
-                            self.slide_steps, self.slide_memory_steps)  # fmt: skip
 
 
 @dataclass(frozen=True)
