@@ -293,9 +293,10 @@ async function renameTask() {
   if (!state.task) return say("Create a task first.", true);
   const name = $("new-task").value.trim();
   if (!name) return say("Type the task's new name in the name field first.", true);
+  const old = state.task; // a poll while the PATCH is under way may already pick the new name
   try {
-    const task = await send("PATCH", `/api/tasks/${encodeURIComponent(state.task)}`, { name });
-    say(`Renamed ${state.task} to ${task.name}; its values and signals stay.`);
+    const task = await send("PATCH", `/api/tasks/${encodeURIComponent(old)}`, { name });
+    say(`Renamed ${old} to ${task.name}; its values and signals stay.`);
     state.task = task.name;
     forgetShown();
     $("new-task").value = "";
