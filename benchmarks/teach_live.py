@@ -102,7 +102,7 @@ def _trials(live, teaching, world, task: str, teacher: EmulatedTeacher, starts: 
     """The greedy controller from ``starts`` random starts: success rate and details."""
     rng = np.random.default_rng([seed, 99])
     nodes = _outside_nodes(world, teacher.destination)
-    reached, steps, bumps = [], 0, 0
+    reached, steps, bumps = [], 0, []
     for k in range(starts):
         _place(live, world, nodes, rng)
         teaching.start(task, seed=seed * 1000 + k, epsilon=0.0).result(5.0)
@@ -113,10 +113,11 @@ def _trials(live, teaching, world, task: str, teacher: EmulatedTeacher, starts: 
         live.step_once()
         reached.append(out["decisions"] if out["stopped"] else None)
         steps += out["steps"]
-        bumps += out["bumps"]
+        bumps.append(out["bumps"])
     hits = [d for d in reached if d is not None]
     return {"success": len(hits) / starts, "starts": starts, "decisions_to_reach": hits,
-            "bumps": bumps, "sim_minutes": steps / live.rate_hz / 60.0}  # fmt: skip
+            "bumps": sum(bumps), "bumps_per_trial": bumps,
+            "sim_minutes": steps / live.rate_hz / 60.0}  # fmt: skip
 
 
 class _Judge:
