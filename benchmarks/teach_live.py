@@ -55,7 +55,6 @@ from core.views.homing import HomingConfig  # noqa: E402
 from core.views.teacher import EmulatedTeacher  # noqa: E402
 from core.views.training import path_lengths  # noqa: E402
 from core.world import load_world  # noqa: E402
-from core.world.model import World  # noqa: E402
 from server.live import LiveSession  # noqa: E402
 from server.teach_controller import EXTRAS_KEY  # noqa: E402
 from server.teaching import TeachConfig, TeachingService  # noqa: E402
@@ -66,16 +65,12 @@ MAX_STEPS_PER_DECISION = 40
 """A trial also ends after this many simulation steps per decision allowed."""
 
 
-def _outside_nodes(world: World, room: str) -> np.ndarray:
-    xy = np.asarray(world.nodes.xy, dtype=np.float64)
-    return np.flatnonzero([world.room_at(p + 1e-6) != room for p in xy])
-
-
-def _place(live: LiveSession, world: World, nodes: np.ndarray, rng: np.random.Generator) -> None:
-    """Put the robot at a random node of ``nodes`` with a random heading (its odometry is
-    not told: the controller reads only its changes)."""
-    xy = np.asarray(world.nodes.xy, dtype=np.float64)
-    pose = np.array([*xy[int(rng.choice(nodes))], rng.uniform(-np.pi, np.pi)])
+def _place(live: LiveSession, xy: np.ndarray, outside: np.ndarray,
+           rng: np.random.Generator) -> None:  # fmt: skip
+    """Put the robot at a random node of ``outside`` (indices into the (N, 2) node positions
+    ``xy``) with a random heading; its odometry is not told: the controller reads only its
+    changes."""
+    pose = np.array([*xy[int(rng.choice(outside))], rng.uniform(-np.pi, np.pi)])
     live.call(lambda s: s.sim.teleport(pose))
 
 
@@ -97,14 +92,14 @@ def _drive(live: LiveSession, teaching: TeachingService, decisions: int, on_deci
     return {"stopped": False, "steps": steps, "bumps": bumps, "decisions": controller.decisions}
 
 
-def _trials(live, teaching, world, task: str, teacher: EmulatedTeacher, starts: int,
-            decisions: int, seed: int) -> dict:  # fmt: skip
-    """The greedy controller from ``starts`` random starts: success rate and details."""
+def _trials(live, teaching, xy: np.ndarray, outside: np.ndarray, task: str,
+            teacher: EmulatedTeacher, starts: int, decisions: int, seed: int) -> dict:  # fmt: skip
+    """The greedy controller from ``starts`` random starts among the nodes ``outside`` the
+    destination: success rate and details."""
     rng = np.random.default_rng([seed, 99])
-    nodes = _outside_nodes(world, teacher.destination)
     reached, steps, bumps = [], 0, []
     for k in range(starts):
-        _place(live, world, nodes, rng)
+        _place(live, xy, outside, rng)
         teaching.start(task, seed=seed * 1000 + k, epsilon=0.0).result(5.0)
         live.step_once()
         out = _drive(live, teaching, decisions,
@@ -143,14 +138,14 @@ class _Judge:
         return False  # never stops the epoch
 
 
-def _teach(live, teaching, world, task: str, teacher: EmulatedTeacher, epochs: int,
-           decisions: int, seed: int) -> dict:  # fmt: skip
-    """The emulated teacher judges every move of ``epochs`` exploring epochs."""
+def _teach(live, teaching, xy: np.ndarray, outside: np.ndarray, task: str,
+           teacher: EmulatedTeacher, epochs: int, decisions: int, seed: int) -> dict:  # fmt: skip
+    """The emulated teacher judges every move of ``epochs`` exploring epochs, each from a
+    random node ``outside`` the destination."""
     rng = np.random.default_rng([seed, 7])
-    nodes = _outside_nodes(world, teacher.destination)
     signals, steps = 0, 0
     for epoch in range(epochs):
-        _place(live, world, nodes, rng)
+        _place(live, xy, outside, rng)
         epsilon = teaching.config.epsilon * teaching.config.decay**epoch
         teaching.start(task, seed=seed * 100_000 + epoch, epsilon=epsilon).result(5.0)
         live.step_once()
@@ -182,6 +177,7 @@ def run(rooms: list[str], starts: int, decisions: int, teach_epochs: int,
                 teaching = TeachingService(sessions, map_id, world, live, config)
                 views = teaching.views()
                 dest = np.array([world.room_at(p + 1e-6) == room for p in xy])
+                outside = np.flatnonzero(~dest)
                 at = [int(np.argmin(np.linalg.norm(xy - p[:2], axis=1))) for p in views.poses]
                 planner = -path_lengths(xy, neighbors, dest)[at]
                 start = time.perf_counter()
@@ -192,13 +188,14 @@ def run(rooms: list[str], starts: int, decisions: int, teach_epochs: int,
                                        view_ids=views.ids.tolist(), initial=planner)  # fmt: skip
                 teaching.create_task(f"{room} untrained")
                 for kind in ("planner", "untrained"):
-                    res[f"homing_{kind}"] = _trials(live, teaching, world, f"{room} {kind}",
-                                                    teacher, starts, decisions, seed)  # fmt: skip
+                    res[f"homing_{kind}"] = _trials(live, teaching, xy, outside,
+                                                    f"{room} {kind}", teacher, starts,
+                                                    decisions, seed)  # fmt: skip
                 if teach_epochs > 0:
                     task = teaching.create_task(f"{room} taught")
-                    res["teaching"] = _teach(live, teaching, world, task.name, teacher,
+                    res["teaching"] = _teach(live, teaching, xy, outside, task.name, teacher,
                                              teach_epochs, epoch_decisions, seed)  # fmt: skip
-                    res["taught"] = _trials(live, teaching, world, task.name, teacher,
+                    res["taught"] = _trials(live, teaching, xy, outside, task.name, teacher,
                                             starts, decisions, seed)  # fmt: skip
                 res["wall_s"] = time.perf_counter() - start
             finally:

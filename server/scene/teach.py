@@ -22,8 +22,9 @@
 The app hands in a ``teaching`` object (:class:`Teaching`, in practice
 :class:`server.teaching.TeachingService`). Its methods run on viser's callback threads:
 they write the database or queue commands for the live session, never touch it
-directly. After every change of values it calls :meth:`TeachPanel.refresh_values` (on
-the signalling thread), which recolours the squares in one ``server.atomic()`` block;
+directly. After every change of values or tasks (this folder's own included) it calls
+:meth:`TeachPanel.refresh_values` before returning (on the signalling thread), which
+recolours the squares in one ``server.atomic()`` block;
 :attr:`TeachPanel.last_reward_to_scene_ms` is the time from a Reward click to the end
 of that block.
 """
@@ -249,7 +250,6 @@ class TeachPanel:
         except Exception as exc:  # ValueError (empty name), DuplicateTask...
             self.status.content = f"**Not created:** {_message(exc)}"
             return None
-        self.refresh_values()
         self.task.value = name
         self.new_task.value = ""
         self.status.content = f"Created task **{name}**."
@@ -266,7 +266,6 @@ class TeachPanel:
         except Exception as exc:  # ValueError (a bad name), DuplicateTask, UnknownTask
             self.status.content = f"**Not renamed:** {_message(exc)}"
             return None
-        self.refresh_values()
         self.task.value = new_name
         self.new_task.value = ""
         self.status.content = f"Renamed **{name}** to **{new_name}**."
@@ -282,7 +281,6 @@ class TeachPanel:
         except Exception as exc:  # TaskHasEvents, TaskRunning, UnknownTask
             self.status.content = f"**Not deleted:** {_message(exc)}"
             return False
-        self.refresh_values()
         self.status.content = f"Deleted task **{name}**."
         return True
 
