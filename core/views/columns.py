@@ -45,6 +45,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.views import stable
 from core.views.panorama import COLUMN_COS, COLUMN_RAD, COLUMN_SIN, FOCAL_PX, HEIGHT, WIDTH
 
 __all__ = [
@@ -135,7 +136,9 @@ def _peaks(view: ColumnFeatures, cur: ColumnFeatures) -> list[tuple[float, np.nd
     pa, pb = cur.chosen_profiles, view.chosen_profiles
     dist = (pa**2).sum(1)[:, None] + (pb**2).sum(1)[None] - 2.0 * pa @ pb.T
     m = min(3, len(b))
-    near = np.argpartition(dist, m - 1, axis=1)[:, :m]
+    # a stable sort, not argpartition: NumPy's partition differs by CPU (AVX-512 sorts) in
+    # which of equal distances it keeps, and repeated textures give equal ones
+    near = np.argsort(dist, axis=1, kind="stable")[:, :m]
     good = (np.take_along_axis(dist, near, 1) < len(WALL_HEIGHTS) * MATCH_RMS**2).ravel()
     ia = np.repeat(np.arange(len(a)), m)[good]
     ib = near.ravel()[good]
@@ -149,7 +152,7 @@ def _peaks(view: ColumnFeatures, cur: ColumnFeatures) -> list[tuple[float, np.nd
     cell = (np.arange(N_ROT)[:, None] * _NB + gy) * _NB + gx
     voted = _one_vote_per_column(np.where(inside, cell, -1), ia, m)
     cells, votes = np.unique(voted, return_counts=True)  # the voted cells, ascending
-    top = cells[np.argpartition(votes, -24)[-24:]] if len(cells) > 24 else cells
+    top = cells[np.sort(np.argsort(-votes, kind="stable")[:24])]  # ties: the lower cell
     r0, y0, x0 = np.unravel_index(top, (N_ROT, _NB, _NB))
     # each top cell's votes summed over its 3 x 3 x 3 neighbourhood (rotation wraps, the
     # translation grid's edge repeats): the (3, 3, 3, T) neighbours looked up in ``cells``
@@ -206,10 +209,10 @@ def _verify(
     c, s = np.cos(rot), np.sin(rot)
     qx = c * p[:, 0] - s * p[:, 1] + t[0]
     qy = s * p[:, 0] + c * p[:, 1] + t[1]
-    col = np.rint(np.arctan2(qy, qx) / COLUMN_RAD).astype(np.int64) % WIDTH
+    col = np.rint(stable.arctan2(qy, qx) / COLUMN_RAD).astype(np.int64) % WIDTH
     seen = cur.known[col]
     ratio = np.hypot(qx, qy) / np.where(seen, cur.rho[col], 1.0)
-    log_ratio = np.log(np.maximum(ratio, 1e-9))
+    log_ratio = stable.log(np.maximum(ratio, 1e-9))
     fits = np.flatnonzero(seen & (np.abs(log_ratio) < RANGE_TOL))
     conflicting = _distinct_columns(col[seen & (log_ratio < -FREE_TOL)])
     cols = col[fits]
@@ -231,7 +234,7 @@ def _procrustes(p: np.ndarray, q: np.ndarray) -> tuple[float, np.ndarray]:
     """The 2-D rotation and translation taking points ``p`` (n, 2) onto ``q`` (n, 2)."""
     pc, qc = p.mean(axis=0), q.mean(axis=0)
     pp, qq = p - pc, q - qc
-    rot = float(np.arctan2((pp[:, 0] * qq[:, 1] - pp[:, 1] * qq[:, 0]).sum(), (pp * qq).sum()))
+    rot = stable.arctan2((pp[:, 0] * qq[:, 1] - pp[:, 1] * qq[:, 0]).sum(), (pp * qq).sum())
     c, s = np.cos(rot), np.sin(rot)
     return rot, qc - np.array([c * pc[0] - s * pc[1], s * pc[0] + c * pc[1]])
 

@@ -74,6 +74,7 @@ import numpy as np
 from scipy.ndimage import uniform_filter1d
 
 from core.geometry import wrap_angle
+from core.views import stable
 from core.views.columns import (
     ColumnEstimate,
     ColumnFeatures,
@@ -145,12 +146,13 @@ CONSENSUS_NEAR = 2.0
 columns' rotation. Across a doorway (1-1.4 m) this links the corridor to door A for every one
 of 12 drawn pairs of headings (the features' own rotation: 8 of 12); over all pairs of the
 built-in map it adds 91 feasible pairs, 0.3% more of them without line of sight."""
-ESTIMATOR_VERSION = "7"
+ESTIMATOR_VERSION = "8"
 """Names what :func:`pose_difference` computes, for caches of its estimates: change it
 with anything that changes an estimate (3: features, floor outline and column check; 4: the
 floor grey of a row voted by the columns still showing floor; 5: the features' and the
 columns' agreement makes a pair feasible; 6: the column check rejects stored walls in free
-floor; 7: near pairs also agree at the columns' rotation)."""
+floor; 7: near pairs also agree at the columns' rotation; 8: the same on every CPU -- ties in the
+column check's votes broken by index, transcendental results rounded, :mod:`core.views.stable`)."""
 AT_VIEW_DISTANCE = 0.5
 """Estimated distance (camera heights) below which the robot is at the view."""
 
@@ -506,7 +508,7 @@ def _direction_given_rotation(
     fraction = n_in / n_inf
     return PoseDiff(
         rotation=rotation,
-        direction=float(np.arctan2(total[1], total[0])),
+        direction=stable.arctan2(total[1], total[0]),
         matches=n_match,
         inliers=n_in,
         fraction=float(fraction),
@@ -676,7 +678,7 @@ def with_column_estimate(
         return est
     dist = float(np.hypot(*col.translation))
     at = bool(dist < AT_VIEW_DISTANCE and view_similarity(view, current) >= AT_VIEW_SIMILARITY)
-    direction = float(np.arctan2(col.translation[1], col.translation[0]))
+    direction = stable.arctan2(col.translation[1], col.translation[0])
     return replace(
         est,
         rotation=col.rotation,
@@ -702,7 +704,7 @@ def estimates_agree(est: PoseDiff, col: ColumnEstimate) -> bool:
         return False
     if not np.isfinite(est.direction):
         return False
-    col_direction = float(np.arctan2(col.translation[1], col.translation[0]))
+    col_direction = stable.arctan2(col.translation[1], col.translation[0])
     return bool(
         abs(wrap_angle(est.rotation - col.rotation)) < np.radians(CONSENSUS_ROTATION_DEG)
         and abs(wrap_angle(est.direction - col_direction)) < np.radians(CONSENSUS_DIRECTION_DEG)

@@ -34,6 +34,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from core.views import stable
 from core.views.posediff import PanoramaFeatures
 
 __all__ = ["WORDS", "Vocabulary"]
@@ -94,7 +95,7 @@ class Vocabulary:
         for i, f in enumerate(features):
             counts[i] = np.bincount(unweighted.assign(f), minlength=len(words))
         df = (counts > 0).sum(axis=0)
-        vocab = cls(right, np.log((len(features) + 1.0) / (df + 1.0)).astype(np.float32))
+        vocab = cls(right, stable.log((len(features) + 1.0) / (df + 1.0)).astype(np.float32))
         vectors = np.zeros(counts.shape, np.float32)
         for i, c in enumerate(counts):
             vectors[i] = vocab._unit(c)

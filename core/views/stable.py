@@ -1,0 +1,38 @@
+"""Transcendental functions whose results do not depend on the CPU they run on.
+
+NumPy chooses its loops for ``arctan2``, ``log``, ``exp`` and other transcendental
+functions by the CPU's instruction set when it is imported: on an x86 machine with AVX-512
+it uses other implementations than on one without, and the results differ in the last bit
+(``sin``, ``cos``, ``sqrt`` and ``hypot`` do not). The pose difference feeds such results
+into thresholds, roundings to pixel columns and later estimates: on the built-in map, with
+NumPy's AVX-512 loops turned off (``NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL
+AVX512_SPR"``), 268 of 3,362 capture pairs' directions and 8 distances came out different.
+These wrappers round the result to :data:`DECIMALS` decimals (multiply, round half to even,
+divide: exact IEEE operations), far above any last bit and far below any threshold, so that
+two machines agree unless a value falls within a last bit of a rounding boundary (about one
+value in a million). (The other CPU-dependent part was NumPy's ``argpartition``, which keeps
+different ones of equal values on different CPUs: :mod:`core.views.columns` sorts stably.)
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+__all__ = ["DECIMALS", "arctan2", "log"]
+
+DECIMALS = 9
+"""Decimals kept: 1e-9 rad, or 1e-9 in a log ratio."""
+
+
+def arctan2(y: np.ndarray | float, x: np.ndarray | float) -> np.ndarray | float:
+    """``np.arctan2(y, x)`` (radians) rounded to :data:`DECIMALS` decimals; a float for
+    scalar inputs."""
+    out = np.round(np.arctan2(y, x), DECIMALS)
+    return float(out) if np.ndim(out) == 0 else out
+
+
+def log(x: np.ndarray | float) -> np.ndarray | float:
+    """``np.log(x)`` rounded to :data:`DECIMALS` decimals (float64 inputs; float32 ones
+    keep their dtype); a float for scalar inputs."""
+    out = np.round(np.log(x), DECIMALS)
+    return float(out) if np.ndim(out) == 0 else out
