@@ -38,6 +38,14 @@ def test_second_run_reads_every_estimate_from_the_database(
     two = json.loads((tmp_path / "two" / "results.json").read_text())
     assert one["posediff"] == two["posediff"]  # the same estimates, read back
     assert one["tasks"]["A"]["policies"] == two["tasks"]["A"]["policies"]
+    for task in one["tasks"].values():  # the steadier figure: the last epochs' mean success
+        r = task["policies"]["rejection"]
+        curve = r["success_per_epoch"]  # --quick: 10 epochs, all of them the last ones
+        assert len(curve) == 10
+        assert r["success_rate_last_epochs"] == pytest.approx(sum(curve) / 10, abs=1e-12)
+        assert r["success_rate_last_epochs"] <= max(curve)
+    report = (tmp_path / "one" / "report.md").read_text()
+    assert "| mean of the last 10 epochs |" in report
     assert not (tmp_path / "one" / "posediff_cache.npz").exists()
     allow = one["what_the_areas_allow"]
     for name, task in one["tasks"].items():  # no policy and no planner beats the bound

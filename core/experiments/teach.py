@@ -51,6 +51,10 @@ PoseCacheFactory = Callable[[str, object, str], PoseDiffCache]
 N_VIEWS = 43
 """Stored views by default, as in the paper."""
 
+LAST_EPOCHS = 10
+"""Epochs at the end of training whose mean success is reported beside the last one's: each
+seed's success swings from epoch to epoch, so the last epoch alone is a draw."""
+
 
 def _log(msg: str) -> None:
     print(f"[teach] {msg}", file=sys.stderr, flush=True)
@@ -424,6 +428,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
             entry["policies"][pol] = {
                 "success_rate": float(succ[:, -1].mean()),
                 "success_rate_per_seed": succ[:, -1].tolist(),
+                "success_rate_last_epochs": float(succ[:, -LAST_EPOCHS:].mean()),
                 "success_per_epoch": mean_curve.tolist(),
                 "epochs_to_90_per_seed": e90,
                 "epochs_to_90_mean_curve": next(
@@ -467,19 +472,21 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         f"feasible views per pose (mean): {results['feasible_per_pose_mean']:.2f}; "
         f"poses with none: {results['poses_without_feasible_view']}",
         "",
-        "| task | policy | success | epochs to 90% (mean curve) | signals |",
-        "| --- | --- | --- | --- | --- |",
+        f"| task | policy | success | mean of the last {LAST_EPOCHS} epochs | "
+        "epochs to 90% (mean curve) | signals |",
+        "| --- | --- | --- | --- | --- | --- |",
     ]
     for task, entry in results["tasks"].items():
         for pol, r in entry["policies"].items():
             lines.append(
                 f"| {task} | {pol} | {r['success_rate']:.3f} | "
+                f"{r['success_rate_last_epochs']:.3f} | "
                 f"{r['epochs_to_90_mean_curve']} | {r['teacher_signals']} |"
             )
-        lines.append(f"| {task} | untrained | {entry['untrained_success']:.3f} | - | - |")
-        lines.append(f"| {task} | planner's values | {entry['planner_success']:.3f} | - | - |")
-        lines.append(f"| {task} | bound (reachable) | {entry['reachable']:.3f} | - | - |")
-        lines.append(f"| {task} | homing bound | {entry['reachable_homing']:.3f} | - | - |")
+        lines.append(f"| {task} | untrained | {entry['untrained_success']:.3f} | - | - | - |")
+        lines.append(f"| {task} | planner's values | {entry['planner_success']:.3f} | - | - | - |")
+        lines.append(f"| {task} | bound (reachable) | {entry['reachable']:.3f} | - | - | - |")
+        lines.append(f"| {task} | homing bound | {entry['reachable_homing']:.3f} | - | - | - |")
     lines += [
         "",
         f"What the areas allow (ideal: line of sight within {args.oracle_radius:g} m; "
