@@ -46,13 +46,13 @@ def _estimates(env: dict[str, str]) -> list:
 
 
 @pytest.mark.skipif(not _avx512(), reason="the CPU has no AVX-512 loops to turn off")
-def test_estimates_are_the_same_without_numpys_avx512_loops() -> None:
+def test_estimates_are_the_same_without_numpys_avx512_or_avx2_loops() -> None:
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     with_avx512 = _estimates(env)
-    without = _estimates({**env, "NPY_DISABLE_CPU_FEATURES": "X86_V4 AVX512_ICL AVX512_SPR"})
     assert len(with_avx512) == len(PAIRS)
     assert sum(e[0] for e in with_avx512) >= 3  # the pairs hold feasible ones and others
-    assert with_avx512 == without
+    for off in ("X86_V4 AVX512_ICL AVX512_SPR", "X86_V3 X86_V4 AVX512_ICL AVX512_SPR"):
+        assert _estimates({**env, "NPY_DISABLE_CPU_FEATURES": off}) == with_avx512, off
 
 
 def test_a_last_bit_does_not_survive_the_rounding() -> None:
