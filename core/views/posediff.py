@@ -151,8 +151,9 @@ ESTIMATOR_VERSION = "8"
 with anything that changes an estimate (3: features, floor outline and column check; 4: the
 floor grey of a row voted by the columns still showing floor; 5: the features' and the
 columns' agreement makes a pair feasible; 6: the column check rejects stored walls in free
-floor; 7: near pairs also agree at the columns' rotation; 8: the same on every CPU -- ties in the
-column check's votes broken by index, transcendental results rounded, :mod:`core.views.stable`)."""
+floor; 7: near pairs also agree at the columns' rotation; 8: independent of NumPy's CPU loops --
+ties in the column check broken by index, transcendental results rounded,
+:mod:`core.views.stable`)."""
 AT_VIEW_DISTANCE = 0.5
 """Estimated distance (camera heights) below which the robot is at the view."""
 

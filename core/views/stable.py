@@ -1,4 +1,5 @@
-"""Transcendental functions whose results do not depend on the CPU they run on.
+"""Transcendental functions whose results do not depend on the loops NumPy chose for the
+CPU.
 
 NumPy chooses its loops for ``arctan2``, ``log``, ``exp`` and other transcendental
 functions by the CPU's instruction set when it is imported: on an x86 machine with AVX-512
@@ -8,10 +9,11 @@ into thresholds, roundings to pixel columns and later estimates: on the built-in
 NumPy's AVX-512 loops turned off (``NPY_DISABLE_CPU_FEATURES="X86_V4 AVX512_ICL
 AVX512_SPR"``), 268 of 3,362 capture pairs' directions and 8 distances came out different.
 These wrappers round the result to :data:`DECIMALS` decimals (multiply, round half to even,
-divide: exact IEEE operations), far above any last bit and far below any threshold, so that
-two machines agree unless a value falls within a last bit of a rounding boundary (about one
-value in a million). (The other CPU-dependent part was NumPy's ``argpartition``, which keeps
-different ones of equal values on different CPUs: :mod:`core.views.columns` sorts stably.)
+divide: correctly rounded IEEE operations, the same on every CPU), far above any last bit
+and far below any threshold, so that two machines agree unless a value falls within a last
+bit of a rounding boundary (about one value in a million). (The other CPU-dependent part was
+NumPy's ``argpartition``, which keeps different ones of equal values on different CPUs:
+:mod:`core.views.columns` sorts stably.)
 """
 
 from __future__ import annotations
