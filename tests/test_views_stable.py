@@ -12,9 +12,9 @@ import pytest
 
 from core.views import stable
 
-# capture pairs (current, view) of capture_grid(default_rng(0)) whose estimates changed with
-# NumPy's AVX-512 loops turned off, before the column check sorted stably (feasibility or
-# inliers: the first six) and the transcendental results were rounded (directions)
+# capture pairs (current, view) of capture_grid(default_rng(0)) whose inliers changed with
+# NumPy's AVX-512 loops turned off under estimator 7 (its column check's argpartition), the
+# feasibility of all but three of them
 PAIRS = [(3, 8), (35, 136), (71, 152), (71, 224), (75, 152), (99, 128), (119, 216),
          (127, 152), (131, 200), (143, 136)]  # fmt: skip
 
