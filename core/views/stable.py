@@ -29,12 +29,15 @@ DECIMALS = 9
 def arctan2(y: np.ndarray | float, x: np.ndarray | float) -> np.ndarray | float:
     """``np.arctan2(y, x)`` (radians) rounded to :data:`DECIMALS` decimals; a float for
     scalar inputs."""
-    out = np.round(np.arctan2(y, x), DECIMALS)
-    return float(out) if np.ndim(out) == 0 else out
+    return _rounded(np.arctan2(y, x))
 
 
 def log(x: np.ndarray | float) -> np.ndarray | float:
     """``np.log(x)`` rounded to :data:`DECIMALS` decimals (float64 inputs; float32 ones
     keep their dtype); a float for scalar inputs."""
-    out = np.round(np.log(x), DECIMALS)
-    return float(out) if np.ndim(out) == 0 else out
+    return _rounded(np.log(x))
+
+
+def _rounded(out: np.ndarray) -> np.ndarray | float:
+    rounded = np.round(out, DECIMALS)
+    return float(rounded) if np.ndim(rounded) == 0 else rounded
