@@ -3,7 +3,8 @@
 The robot keeps a database of panoramic views of the live map, taken at poses it does not
 know (:class:`ViewDatabase`, built once and stored, so that a restarted server reuses it).
 The views are laid out as in the teaching experiment, doorways, corridor junctions and the
-views ahead along the corridors first (:func:`load_or_build_views`; the views ahead cost
+views ahead along the corridors first, and a view inside every room
+(:func:`load_or_build_views`; the views ahead cost
 about 10 s of pose differences when a database is first built: 8.4 s on a 2-core machine).
 A :class:`~server.teach_controller.TeachController` drives the live robot: at every
 decision it finds the feasible stored views of the live panorama (the *active fields* of the
@@ -196,10 +197,11 @@ def load_or_build_views(
     Capturing renders a panorama at every grid pose (about a second on the built-in map);
     the stored views are those of :func:`core.views.capture.stored_view_layout` (doorways
     and corridor junctions, with ``config.views_ahead`` the views ahead along the corridors
-    (:mod:`core.views.ahead`), the rest spread by travel distance; fixed seeds), as in the
-    teaching experiment. The views ahead take about 10 s of pose differences on the
-    built-in map, paid once per database (a restart reads the stored views back) and once
-    per process (:func:`view_layout` keeps the layout in memory).
+    (:mod:`core.views.ahead`), the rest spread by travel distance, and a view inside every
+    room; fixed seeds), as in the teaching experiment. The views ahead take about 10 s of
+    pose differences on the built-in map, paid once per database (a restart reads the
+    stored views back) and once per process (:func:`view_layout` keeps the layout in
+    memory).
     """
     with transaction(sessions) as session:
         rows = list_stored_views(session=session, map_id=map_id)

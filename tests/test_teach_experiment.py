@@ -194,3 +194,29 @@ def test_the_paper_plan_is_taught_with_ideal_areas() -> None:
         assert destination_mask(areas, teacher).mean() < 0.4, task  # starts mostly outside
         assert run.success[-1] >= 0.95, (task, run.success[-1])
         assert run.epochs_to_90 is not None and run.epochs_to_90 <= 25, task
+
+
+def test_the_built_in_map_is_taught_with_ideal_areas_over_its_views() -> None:
+    """Over the experiment's 43 views of the built-in map (the views ahead included), ideal
+    areas teach every task: each room holds a view besides its doorways. Before room B got
+    its centre (session 14), B's only view was its doorway's, seen from the corridor too, and
+    these areas taught B to 0.25 / 0.26 of the poses (5 seeds); now 0.999 / 0.999
+    (``docs/results/teach/oracle/``)."""
+    import numpy as np
+
+    from core.experiments.teach import TASKS, experiment_views, oracle_estimates, views_in_sight
+    from core.views.capture import doorway_poses
+    from core.views.teacher import EmulatedTeacher
+    from core.views.training import build_view_world, train_task
+
+    world, capture, views = experiment_views(None, 0)
+    doors = set(doorway_poses(world, capture.poses[:, :2]).tolist())
+    inside = {capture.rooms[v] for v in views if v not in doors}
+    assert {"A", "B", "Lab"} <= inside
+    sight = views_in_sight(world, capture, views)
+    areas = build_view_world(capture, views, oracle_estimates(world, capture, views, 8.0, sight))
+    for task in TASKS:
+        for policy in ("rejection", "greedy"):
+            run = train_task(areas, EmulatedTeacher(world, task), np.random.default_rng([0, 7, 0]),
+                             policy=policy)  # fmt: skip
+            assert run.success[-1] >= 0.95, (task, policy, run.success[-1])

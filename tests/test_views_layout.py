@@ -73,19 +73,51 @@ def test_junctions_of_the_built_in_map_are_its_corridor_corners_and_crossings():
     assert found == {(4, 4), (18, 4), (32, 4), (4, 16), (18, 16), (25, 16), (32, 16)}
 
 
+def test_room_centres_are_one_pose_in_the_middle_of_each_room():
+    from core.views.capture import capture_grid, room_centre_poses
+
+    world = load_world()
+    cap = capture_grid(world, np.random.default_rng(0))
+    centres = room_centre_poses(world, cap)
+    xy = cap.poses[:, :2]
+    # rooms A, B and the Lab, in the world's order; the corridors get none
+    assert [cap.rooms[c] for c in centres] == [r.name for r in world.rooms if r.kind == "room"]
+    for c in centres:
+        inside = xy[[r == cap.rooms[c] for r in cap.rooms]]
+        mid = inside.mean(axis=0)
+        assert np.linalg.norm(xy[c] - mid) == pytest.approx(
+            np.linalg.norm(inside - mid, axis=1).min()
+        )
+        assert np.linalg.norm(xy[c] - mid) < 1.0  # the lattice is 1 m
+
+
 def test_the_layout_stores_doorways_then_junctions_then_spreads_the_rest():
-    from core.views.capture import capture_grid, doorway_poses, stored_view_layout
+    from core.views.capture import (
+        capture_grid,
+        doorway_poses,
+        room_centre_poses,
+        stored_view_layout,
+    )
 
     world = load_world()
     cap = capture_grid(world, np.random.default_rng(0))
     doors = doorway_poses(world, cap.poses[:, :2])
+    centres = room_centre_poses(world, cap)
     corridors = {r.name for r in world.rooms if r.kind == "corridor"}
     junctions = junction_poses(cap, corridors)
+    # too few views for the rooms' centres after the doorways: the doorways stay
     few = stored_view_layout(world, cap, len(doors) + 1, np.random.default_rng(1))
-    assert few[: len(doors)].tolist() == doors.tolist() and few[-1] == junctions[0]
+    assert few[: len(doors)].tolist() == doors.tolist() and few[-1] == centres[0]
+    # one place more: the first junction keeps its place and the centres take the rest
+    n = len(doors) + len(centres) + 1
+    some = stored_view_layout(world, cap, n, np.random.default_rng(1))
+    assert some.tolist() == [*doors, junctions[0], *centres]
     views = stored_view_layout(world, cap, 43, np.random.default_rng(1))
     assert len(set(views.tolist())) == 43
     assert set(doors.tolist()) | set(junctions.tolist()) <= set(views.tolist())
     in_corridor = np.array([cap.rooms[v] in corridors for v in views])
     share = np.mean([r in corridors for r in cap.rooms])  # 0.28 of the poses
     assert in_corridor.mean() > 2 * share  # corridors count three times
+    # every room holds a view besides its doorways (B's doorway view alone cannot teach B)
+    for room in (r.name for r in world.rooms if r.kind == "room"):
+        assert any(cap.rooms[v] == room and v not in doors for v in views)
