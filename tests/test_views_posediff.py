@@ -324,3 +324,39 @@ def test_near_pairs_also_agree_at_the_columns_rotation(world, monkeypatch):
     for d, (_, _, truth) in zip(near, pairs, strict=True):
         if d.feasible:
             assert np.degrees(abs(_wrap(d.direction - truth))) < 45.0
+
+
+def test_corridor_aliases_need_the_columns_support(world):
+    """The north and south corridors are alike in shape, and their features match each other
+    across the 12 m between them; their walls' column profiles do not. A pair the features
+    find feasible stays so only where the column check fits some geometric column (estimator
+    9), which rejects these aliases and keeps the same poses' right views."""
+    from core.views.capture import capture_grid
+    from core.views.columns import column_pose_difference
+    from core.views.posediff import MIN_SUPPORTING_COLUMNS, match_features, pose_from_matches
+
+    cap = capture_grid(world, np.random.default_rng([0, 0]))  # the teaching experiment's
+    xy = np.round(cap.poses[:, :2]).astype(int)
+    at = {tuple(p): i for i, p in enumerate(xy.tolist())}
+    feats: dict[int, object] = {}
+
+    def features(p: tuple[int, int]):
+        i = at[p]
+        if i not in feats:
+            feats[i] = extract_features(cap.panoramas[i])
+        return feats[i]
+
+    # (current pose, stored view's pose): south corridor seeing a north corridor view
+    aliases = [((14, 4), (9, 16)), ((11, 4), (13, 16)), ((22, 4), (15, 16))]
+    for cur, view in aliases:
+        v, c = features(view), features(cur)
+        qi, ti = match_features(c, v)
+        alone = pose_from_matches(v, c, qi, ti, column_check=False)
+        assert alone.feasible, (cur, view)  # the features alias the two corridors
+        col = column_pose_difference(v.wall_columns, c.wall_columns)
+        assert col is None or col.geometric < MIN_SUPPORTING_COLUMNS, (cur, view)
+        assert not pose_difference(v, c).feasible, (cur, view)
+    # right views a metre or two along the same corridor stay feasible
+    for cur, view in [((14, 4), (12, 4)), ((11, 4), (12, 4)), ((22, 4), (20, 4))]:
+        d = pose_difference(features(view), features(cur))
+        assert d.feasible and not d.at_view, (cur, view)

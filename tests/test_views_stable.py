@@ -33,10 +33,18 @@ print(json.dumps(out))
 """
 
 
-def _avx512() -> bool:
+def _cpu_loops() -> list[str]:
+    """The ``NPY_DISABLE_CPU_FEATURES`` settings that turn off loops this CPU has: its
+    AVX-512 loops, then its AVX2 ones too (NumPy's private feature table: it has no public
+    one)."""
     from numpy._core._multiarray_umath import __cpu_features__
 
-    return bool(__cpu_features__.get("X86_V4") or __cpu_features__.get("AVX512F"))
+    offs = []
+    if __cpu_features__.get("X86_V4") or __cpu_features__.get("AVX512F"):
+        offs.append("X86_V4 AVX512_ICL AVX512_SPR")
+    if __cpu_features__.get("X86_V3"):
+        offs.append("X86_V3 X86_V4 AVX512_ICL AVX512_SPR")
+    return offs
 
 
 def _estimates(env: dict[str, str]) -> list:
@@ -45,14 +53,14 @@ def _estimates(env: dict[str, str]) -> list:
     return json.loads(done.stdout.strip().splitlines()[-1])
 
 
-@pytest.mark.skipif(not _avx512(), reason="the CPU has no AVX-512 loops to turn off")
+@pytest.mark.skipif(not _cpu_loops(), reason="the CPU has neither AVX-512 nor AVX2 loops")
 def test_estimates_are_the_same_without_numpys_avx512_or_avx2_loops() -> None:
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
-    with_avx512 = _estimates(env)
-    assert len(with_avx512) == len(PAIRS)
-    assert sum(e[0] for e in with_avx512) >= 3  # the pairs hold feasible ones and others
-    for off in ("X86_V4 AVX512_ICL AVX512_SPR", "X86_V3 X86_V4 AVX512_ICL AVX512_SPR"):
-        assert _estimates({**env, "NPY_DISABLE_CPU_FEATURES": off}) == with_avx512, off
+    with_all = _estimates(env)
+    assert len(with_all) == len(PAIRS)
+    assert sum(e[0] for e in with_all) >= 3  # the pairs hold feasible ones and others
+    for off in _cpu_loops():
+        assert _estimates({**env, "NPY_DISABLE_CPU_FEATURES": off}) == with_all, off
 
 
 def test_a_last_bit_does_not_survive_the_rounding() -> None:

@@ -18,7 +18,9 @@ only calibration used):
 3. **Reliability.** The number of RANSAC inliers and their fraction. A pair is *feasible*
    (the current pose lies in the view's area X_i) when there are at least
    :data:`MIN_INLIERS` inliers making at least :data:`MIN_INLIER_FRACTION` of the informative
-   matches -- or when the matched features show no parallax (see 5). A pair the features
+   matches -- or when the matched features show no parallax (see 5) -- and the column
+   check below fits at least :data:`MIN_SUPPORTING_COLUMNS` of its walls (features alias
+   repeated texture: two corridors alike in shape). A pair the features
    reject is feasible still when the column-profile check of :mod:`core.views.columns`
    (wall appearance at known ranges, no features) verifies a pose for it
    (:data:`COLUMN_CHECK`); its rotation, direction and distance are then the check's.
@@ -91,6 +93,7 @@ __all__ = [
     "INLIER_DEG",
     "MIN_INLIERS",
     "MIN_INLIER_FRACTION",
+    "MIN_SUPPORTING_COLUMNS",
     "PanoramaFeatures",
     "PoseDiff",
     "AT_VIEW_DISTANCE",
@@ -146,14 +149,23 @@ CONSENSUS_NEAR = 2.0
 columns' rotation. Across a doorway (1-1.4 m) this links the corridor to door A for every one
 of 12 drawn pairs of headings (the features' own rotation: 8 of 12); over all pairs of the
 built-in map it adds 91 feasible pairs, 0.3% more of them without line of sight."""
-ESTIMATOR_VERSION = "8"
+MIN_SUPPORTING_COLUMNS = 1
+"""Geometric columns (:mod:`core.views.columns`) that the column check's best hypothesis must
+fit for a pair the *features* find feasible to stay feasible (with :data:`COLUMN_CHECK`).
+Features alias repeated texture: the north and south corridors of the built-in map, alike in
+shape, matched each other by their features while the walls' column profiles matched not at
+all. With estimator 8, 77 of the built-in map's 107,256 capture pairs were feasible, joined two
+corridors and were false (no line of sight, or the direction more than 45 degrees off); 51 of
+them had no geometric column, against 49 of the 6,008 right pairs the features made feasible."""
+ESTIMATOR_VERSION = "9"
 """Names what :func:`pose_difference` computes, for caches of its estimates: change it
 with anything that changes an estimate (3: features, floor outline and column check; 4: the
 floor grey of a row voted by the columns still showing floor; 5: the features' and the
 columns' agreement makes a pair feasible; 6: the column check rejects stored walls in free
 floor; 7: near pairs also agree at the columns' rotation; 8: independent of NumPy's CPU loops --
 ties in the column check broken by index, transcendental results rounded,
-:mod:`core.views.stable`)."""
+:mod:`core.views.stable`; 9: the features' feasible pairs need the columns' support,
+:data:`MIN_SUPPORTING_COLUMNS`)."""
 AT_VIEW_DISTANCE = 0.5
 """Estimated distance (camera heights) below which the robot is at the view."""
 
@@ -635,10 +647,10 @@ def _usable(
 def _with_columns(
     view: PanoramaFeatures, current: PanoramaFeatures, est: PoseDiff, bearings: _Bearings | None
 ) -> PoseDiff:
-    """``est`` if it is feasible; otherwise the column-profile estimate
-    (:mod:`core.views.columns`) where that one is feasible or agrees with the features
-    (:func:`with_column_estimate`)."""
-    if est.feasible or view.wall_columns is None or current.wall_columns is None:
+    """``est`` completed by the column-profile estimate (:mod:`core.views.columns`;
+    :func:`with_column_estimate`): kept if it is feasible and the columns support it,
+    otherwise the columns' where that one is feasible or agrees with the features."""
+    if view.wall_columns is None or current.wall_columns is None:
         return est
     col = column_pose_difference(view.wall_columns, current.wall_columns)
     return with_column_estimate(view, current, est, col, bearings)
@@ -664,14 +676,19 @@ def with_column_estimate(
     bearings: _Bearings | None = None,
 ) -> PoseDiff:
     """The features' estimate ``est`` completed by the column check's ``col`` (computed by
-    the caller): ``est`` if it is feasible, or if ``col`` is neither feasible nor in
+    the caller). A feasible ``est`` stays so only where ``col`` fits at least
+    :data:`MIN_SUPPORTING_COLUMNS` geometric columns (else it is infeasible: no ``col`` with
+    fewer is feasible or agrees). Otherwise: ``est`` if ``col`` is neither feasible nor in
     agreement with it (:func:`estimates_agree`, with :data:`CONSENSUS`) nor, for a near
     view, with the features at its own rotation (``bearings``: :func:`match_bearings`; None
     skips that); otherwise ``col``'s
     rotation, direction and distance, with its agreeing columns as ``inliers`` and agreeing
     over geometric columns as ``fraction``. :func:`pose_difference` is this with the column
-    check computed only where the features fail."""
-    if est.feasible or col is None:
+    check computed for every pair."""
+    if est.feasible:
+        supported = col is not None and col.geometric >= MIN_SUPPORTING_COLUMNS
+        return est if supported else replace(est, feasible=False)
+    if col is None:
         return est
     if not col.feasible and not (
         CONSENSUS and (estimates_agree(est, col) or _agree_at_columns_rotation(col, bearings))
