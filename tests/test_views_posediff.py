@@ -330,10 +330,16 @@ def test_corridor_aliases_need_the_columns_support(world):
     """The north and south corridors are alike in shape, and their features match each other
     across the 12 m between them; their walls' column profiles do not. A pair the features
     find feasible stays so only where the column check fits some geometric column (estimator
-    9), which rejects these aliases and keeps the same poses' right views."""
+    9) where the current panorama has columns enough to judge by, which rejects these aliases
+    and keeps the same poses' right views."""
     from core.views.capture import capture_grid
     from core.views.columns import column_pose_difference
-    from core.views.posediff import MIN_SUPPORTING_COLUMNS, match_features, pose_from_matches
+    from core.views.posediff import (
+        MIN_JUDGING_COLUMNS,
+        MIN_SUPPORTING_COLUMNS,
+        match_features,
+        pose_from_matches,
+    )
 
     cap = capture_grid(world, np.random.default_rng([0, 0]))  # the teaching experiment's
     xy = np.round(cap.poses[:, :2]).astype(int)
@@ -347,7 +353,7 @@ def test_corridor_aliases_need_the_columns_support(world):
         return feats[i]
 
     # (current pose, stored view's pose): south corridor seeing a north corridor view
-    aliases = [((14, 4), (9, 16)), ((11, 4), (13, 16)), ((22, 4), (15, 16))]
+    aliases = [((14, 4), (9, 16)), ((11, 4), (13, 16)), ((14, 4), (8, 16)), ((22, 4), (15, 16))]
     for cur, view in aliases:
         v, c = features(view), features(cur)
         qi, ti = match_features(c, v)
@@ -355,7 +361,10 @@ def test_corridor_aliases_need_the_columns_support(world):
         assert alone.feasible, (cur, view)  # the features alias the two corridors
         col = column_pose_difference(v.wall_columns, c.wall_columns)
         assert col is None or col.geometric < MIN_SUPPORTING_COLUMNS, (cur, view)
-        assert not pose_difference(v, c).feasible, (cur, view)
+        # judged where the current panorama has columns enough to vote with; (22, 4) has 5
+        judged = len(c.wall_columns.chosen) >= MIN_JUDGING_COLUMNS
+        assert judged == (cur != (22, 4)), (cur, view)
+        assert pose_difference(v, c).feasible == (not judged), (cur, view)
     # right views a metre or two along the same corridor stay feasible
     for cur, view in [((14, 4), (12, 4)), ((11, 4), (12, 4)), ((22, 4), (20, 4))]:
         d = pose_difference(features(view), features(cur))

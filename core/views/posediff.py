@@ -19,8 +19,9 @@ only calibration used):
    (the current pose lies in the view's area X_i) when there are at least
    :data:`MIN_INLIERS` inliers making at least :data:`MIN_INLIER_FRACTION` of the informative
    matches -- or when the matched features show no parallax (see 5) -- and the column
-   check below fits at least :data:`MIN_SUPPORTING_COLUMNS` of its walls (features alias
-   repeated texture: two corridors alike in shape). A pair the features
+   check below fits at least :data:`MIN_SUPPORTING_COLUMNS` of its walls, where it has
+   :data:`MIN_JUDGING_COLUMNS` to judge with (features alias repeated texture: two corridors
+   alike in shape). A pair the features
    reject is feasible still when the column-profile check of :mod:`core.views.columns`
    (wall appearance at known ranges, no features) verifies a pose for it
    (:data:`COLUMN_CHECK`); its rotation, direction and distance are then the check's.
@@ -93,6 +94,7 @@ __all__ = [
     "INLIER_DEG",
     "MIN_INLIERS",
     "MIN_INLIER_FRACTION",
+    "MIN_JUDGING_COLUMNS",
     "MIN_SUPPORTING_COLUMNS",
     "PanoramaFeatures",
     "PoseDiff",
@@ -151,12 +153,22 @@ of 12 drawn pairs of headings (the features' own rotation: 8 of 12); over all pa
 built-in map it adds 91 feasible pairs, 0.3% more of them without line of sight."""
 MIN_SUPPORTING_COLUMNS = 1
 """Geometric columns (:mod:`core.views.columns`) that the column check's best hypothesis must
-fit for a pair the *features* find feasible to stay feasible (with :data:`COLUMN_CHECK`).
+fit for a pair the *features* find feasible to stay feasible (with :data:`COLUMN_CHECK`),
+where the current panorama has at least :data:`MIN_JUDGING_COLUMNS` columns to vote with.
 Features alias repeated texture: the north and south corridors of the built-in map, alike in
 shape, matched each other by their features while the walls' column profiles matched not at
 all. With estimator 8, 77 of the built-in map's 107,256 capture pairs were feasible, joined two
 corridors and were false (no line of sight, or the direction more than 45 degrees off); 51 of
 them had no geometric column, against 49 of the 6,008 right pairs the features made feasible."""
+MIN_JUDGING_COLUMNS = 6
+"""Columns the current panorama must have chosen for correspondences
+(:attr:`~core.views.columns.ColumnFeatures.chosen`) for the column check's lack of support to
+count against the features (:data:`MIN_SUPPORTING_COLUMNS`): plain walls give the check
+nothing to vote with, and its silence there is no evidence. On the paper-like floor
+(``docs/results/teach/paper_map``) the corridor at x = 22 m has 3, and without this rule the
+features' links along it were lost (the Lab's homing bound fell from 0.988 to 0.435). On the
+built-in map, 2.4% of the capture poses have fewer than 6; with 6 the rule rejects 40 of the
+77 corridor aliases (51 without it) and loses 16 right pairs (49)."""
 ESTIMATOR_VERSION = "9"
 """Names what :func:`pose_difference` computes, for caches of its estimates: change it
 with anything that changes an estimate (3: features, floor outline and column check; 4: the
@@ -677,7 +689,8 @@ def with_column_estimate(
 ) -> PoseDiff:
     """The features' estimate ``est`` completed by the column check's ``col`` (computed by
     the caller). A feasible ``est`` stays so only where ``col`` fits at least
-    :data:`MIN_SUPPORTING_COLUMNS` geometric columns (else it is infeasible: no ``col`` with
+    :data:`MIN_SUPPORTING_COLUMNS` geometric columns, or the current panorama has fewer than
+    :data:`MIN_JUDGING_COLUMNS` columns to vote with (else it is infeasible: no ``col`` with
     fewer is feasible or agrees). Otherwise: ``est`` if ``col`` is neither feasible nor in
     agreement with it (:func:`estimates_agree`, with :data:`CONSENSUS`) nor, for a near
     view, with the features at its own rotation (``bearings``: :func:`match_bearings`; None
@@ -686,8 +699,11 @@ def with_column_estimate(
     over geometric columns as ``fraction``. :func:`pose_difference` is this with the column
     check computed for every pair."""
     if est.feasible:
+        judged = current.wall_columns is not None and (
+            len(current.wall_columns.chosen) >= MIN_JUDGING_COLUMNS
+        )
         supported = col is not None and col.geometric >= MIN_SUPPORTING_COLUMNS
-        return est if supported else replace(est, feasible=False)
+        return est if supported or not judged else replace(est, feasible=False)
     if col is None:
         return est
     if not col.feasible and not (
