@@ -177,7 +177,7 @@ columns' agreement makes a pair feasible; 6: the column check rejects stored wal
 floor; 7: near pairs also agree at the columns' rotation; 8: independent of NumPy's CPU loops --
 ties in the column check broken by index, transcendental results rounded,
 :mod:`core.views.stable`; 9: the features' feasible pairs need the columns' support,
-:data:`MIN_SUPPORTING_COLUMNS`)."""
+:data:`MIN_SUPPORTING_COLUMNS`, where the columns can judge, :data:`MIN_JUDGING_COLUMNS`)."""
 AT_VIEW_DISTANCE = 0.5
 """Estimated distance (camera heights) below which the robot is at the view."""
 
