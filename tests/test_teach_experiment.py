@@ -200,9 +200,11 @@ def test_the_built_in_map_is_taught_with_ideal_areas_over_its_views() -> None:
     """Over the experiment's 43 views of the built-in map (the views ahead included), ideal
     areas teach every task: each room holds a view besides its doorways. Before room B got
     its centre (session 14), B's only view was its doorway's, seen from the corridor too, and
-    these areas taught B to 0.25 / 0.26 of the poses (5 seeds, no seed above 0.55); now 8 of
-    its 10 runs (5 seeds, both policies) reach 0.95 or more (``docs/results/teach/oracle/``).
-    """
+    these areas taught B to 0.25 / 0.26 of the poses (5 seeds; one run of 10 above 0.51, at
+    0.87). Now all 10 runs (5 seeds, both policies) reach 0.997 or more
+    (``docs/results/teach/oracle/``).
+    The test asks for 8: a layout that moved six corridor views by 1 m (a first form of
+    estimator 9) left two runs at 0.28 and 0.52."""
     import numpy as np
 
     from core.experiments.teach import TASKS, experiment_views, oracle_estimates, views_in_sight

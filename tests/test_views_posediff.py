@@ -328,10 +328,10 @@ def test_near_pairs_also_agree_at_the_columns_rotation(world, monkeypatch):
 
 def test_corridor_aliases_need_the_columns_support(world):
     """The north and south corridors are alike in shape, and their features match each other
-    across the 12 m between them; their walls' column profiles do not. A pair the features
-    find feasible stays so only where the column check fits some geometric column (estimator
-    9) where the current panorama has columns enough to judge by, which rejects these aliases
-    and keeps the same poses' right views."""
+    across the 12 m between them; their walls' column profiles do not. Since estimator 9, a
+    pair the features find feasible stays so only where the column check fits some geometric
+    column, wherever the current panorama has columns enough to judge by. That rejects these
+    aliases and keeps the same poses' right views."""
     from core.views.capture import capture_grid
     from core.views.columns import column_pose_difference
     from core.views.posediff import (
