@@ -483,10 +483,10 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
                 f"{r['success_rate_last_epochs']:.3f} | "
                 f"{r['epochs_to_90_mean_curve']} | {r['teacher_signals']} |"
             )
-        lines.append(f"| {task} | untrained | {entry['untrained_success']:.3f} | - | - | - |")
-        lines.append(f"| {task} | planner's values | {entry['planner_success']:.3f} | - | - | - |")
-        lines.append(f"| {task} | bound (reachable) | {entry['reachable']:.3f} | - | - | - |")
-        lines.append(f"| {task} | homing bound | {entry['reachable_homing']:.3f} | - | - | - |")
+        for label, key in (("untrained", "untrained_success"), ("planner's values",
+                           "planner_success"), ("bound (reachable)", "reachable"),
+                           ("homing bound", "reachable_homing")):  # fmt: skip
+            lines.append(f"| {task} | {label} | {entry[key]:.3f} | - | - | - |")
     lines += [
         "",
         f"What the areas allow (ideal: line of sight within {args.oracle_radius:g} m; "

@@ -661,8 +661,12 @@ def _with_columns(
 ) -> PoseDiff:
     """``est`` completed by the column-profile estimate (:mod:`core.views.columns`;
     :func:`with_column_estimate`): kept if it is feasible and the columns support it,
-    otherwise the columns' where that one is feasible or agrees with the features."""
+    otherwise the columns' where that one is feasible or agrees with the features. The
+    check is skipped where its verdict could not change ``est``: a feasible one the current
+    panorama's columns cannot judge."""
     if view.wall_columns is None or current.wall_columns is None:
+        return est
+    if est.feasible and not _columns_judge(current):
         return est
     col = column_pose_difference(view.wall_columns, current.wall_columns)
     return with_column_estimate(view, current, est, col, bearings)
@@ -678,6 +682,13 @@ def _agree_at_columns_rotation(col: ColumnEstimate, bearings: _Bearings | None) 
         col.rotation, bearings, agree, MIN_INLIERS, MIN_INLIER_FRACTION
     )
     return estimates_agree(at_col, col)
+
+
+def _columns_judge(current: PanoramaFeatures) -> bool:
+    """Whether the column check's lack of support counts against the features: the current
+    panorama has :data:`MIN_JUDGING_COLUMNS` columns to vote with."""
+    cols = current.wall_columns
+    return cols is not None and len(cols.chosen) >= MIN_JUDGING_COLUMNS
 
 
 def with_column_estimate(
@@ -697,13 +708,10 @@ def with_column_estimate(
     skips that); otherwise ``col``'s
     rotation, direction and distance, with its agreeing columns as ``inliers`` and agreeing
     over geometric columns as ``fraction``. :func:`pose_difference` is this with the column
-    check computed for every pair."""
+    check computed for every pair whose verdict it can change."""
     if est.feasible:
-        judged = current.wall_columns is not None and (
-            len(current.wall_columns.chosen) >= MIN_JUDGING_COLUMNS
-        )
         supported = col is not None and col.geometric >= MIN_SUPPORTING_COLUMNS
-        return est if supported or not judged else replace(est, feasible=False)
+        return est if supported or not _columns_judge(current) else replace(est, feasible=False)
     if col is None:
         return est
     if not col.feasible and not (

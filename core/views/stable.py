@@ -39,5 +39,6 @@ def log(x: np.ndarray | float) -> np.ndarray | float:
 
 
 def _rounded(out: np.ndarray) -> np.ndarray | float:
+    """``out`` rounded to :data:`DECIMALS` decimals; a float when it is a scalar."""
     rounded = np.round(out, DECIMALS)
     return float(rounded) if np.ndim(rounded) == 0 else rounded
