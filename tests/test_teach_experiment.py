@@ -229,3 +229,34 @@ def test_the_built_in_map_is_taught_with_ideal_areas_over_its_views() -> None:
                 assert taught(task, policy, 1) >= 0.95, (task, policy)
     runs = [taught("B", policy, seed) for policy in ("rejection", "greedy") for seed in range(5)]
     assert sum(r >= 0.95 for r in runs) >= 8, runs
+
+
+def test_episodes_that_end_at_the_goal_leave_the_rooms_inner_views_untaught() -> None:
+    """``end_at_goal`` (``--end-at-goal``): entering the destination ends the episode with
+    V(s') = 0 and the robot restarts outside, so a field active only inside the destination
+    is never updated, while the default (every step inside rewarded) raises it towards
+    3 / (1 - gamma). On the paper-like floor, with ideal areas of 5 m (within 8 m every view
+    in a room is seen through its door), both teach every room from every pose (seed 0)."""
+    import numpy as np
+
+    from core.experiments.teach import TASKS, experiment_views, oracle_estimates, views_in_sight
+    from core.views.teacher import EmulatedTeacher
+    from core.views.training import build_view_world, destination_mask, train_task
+    from core.views.values import init_values
+
+    world, capture, views = experiment_views(str(PAPER_PLAN), 0, ahead=False)
+    sight = views_in_sight(world, capture, views)
+    areas = build_view_world(capture, views, oracle_estimates(world, capture, views, 5.0, sight))
+    fresh = init_values(1, len(views), np.random.default_rng([0, 7, 0]))[0]
+    for task in TASKS:
+        teacher = EmulatedTeacher(world, task)
+        dest = destination_mask(areas, teacher)
+        inner = np.flatnonzero(~areas.feasible_mask[~dest].any(axis=0)
+                               & areas.feasible_mask[dest].any(axis=0))  # fmt: skip
+        assert len(inner) >= 2, task  # the views seen from inside the room only
+        ended = train_task(areas, teacher, np.random.default_rng([0, 7, 0]), end_at_goal=True)
+        assert np.array_equal(ended.values[inner], fresh[inner]), task
+        assert ended.success[-1] >= 0.95, task
+        stayed = train_task(areas, teacher, np.random.default_rng([0, 7, 0]))
+        assert np.all(stayed.values[inner] > 1.0), task
+        assert stayed.success[-1] >= 0.95, task

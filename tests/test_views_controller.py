@@ -105,3 +105,29 @@ def test_choose_stored_views_includes_doorways():
     xy = np.column_stack([np.arange(20, dtype=float), np.zeros(20)])
     chosen = choose_stored_views(xy, 5, np.random.default_rng(0), include=[7, 12])
     assert list(chosen[:2]) == [7, 12] and len(set(chosen.tolist())) == 5
+
+
+def _pocket_world() -> ViewWorld:
+    """Poses 0..3 on a line, one view at pose 1 feasible from poses 0 and 1 only: at pose 1
+    the only feasible view is the one the robot stands at (towards it, the grid's nearest
+    neighbour, pose 0). The destination is pose 3, which no view sees."""
+    n = 4
+    poses = np.column_stack([np.arange(n, dtype=float), np.zeros(n), np.zeros(n)])
+    nb = np.array([[i - 1 if i > 0 else -1, i + 1 if i < n - 1 else -1] for i in range(n)])
+    cap = CaptureSet(poses, np.zeros((n, 120, 720), np.uint8), nb, ("",) * n)
+    feas = np.array([[True], [True], [False], [False]])
+    at = np.array([[False], [True], [False], [False]])
+    move = np.array([[1], [0], [1], [2]])
+    return ViewWorld(cap, np.array([1]), tuple(np.flatnonzero(r) for r in feas), feas, move, at)
+
+
+def test_a_robot_standing_at_its_only_feasible_view_steps_at_random():
+    """As the live controller does: a view stood at has no direction, so it is never the
+    target; a robot left with no other candidate wanders. Before, the emulated robot chose
+    the view it stood at and went back and forth between poses 0 and 1 (success and bound
+    0.5)."""
+    world = _pocket_world()
+    dest = np.array([False, False, False, True])
+    assert target_candidates(world, np.array([0, 1])).tolist() == [[True], [False]]
+    assert reachable(world, dest).tolist() == [True, True, True, True]
+    assert greedy_success(world, np.array([1.0]), dest, np.random.default_rng(0)) == 1.0

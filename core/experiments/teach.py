@@ -319,6 +319,14 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         "steps (core.views.memory; without: the paper's memoryless controller)",
     )
     ap.add_argument(
+        "--end-at-goal",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="an episode ends when the robot enters the destination (the teacher's +3 once) "
+        "and the robot restarts at a random pose; without: an epoch is one trip of 100 "
+        "steps and every step inside the destination is rewarded",
+    )
+    ap.add_argument(
         "--db",
         metavar="URL",
         default=None,
@@ -396,6 +404,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         "doorway_views": bool(args.doorway_views),
         "views_ahead": bool(args.doorway_views and args.ahead),
         "memory": bool(args.memory),
+        "end_at_goal": bool(args.end_at_goal),
         "params": params.__dict__,
         "n_views": len(views),
         "n_capture": len(capture),
@@ -419,6 +428,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
                     policy=pol,
                     params=params,
                     memory=args.memory,
+                    end_at_goal=args.end_at_goal,
                 )
                 for s in range(seeds)
             ]
@@ -465,7 +475,8 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         "",
         f"map {world.name}, {len(capture)} capture poses, {len(views)} stored views, "
         f"{seeds} seeds, move={args.move}, areas={args.areas}, "
-        f"memory={'on' if args.memory else 'off'}"
+        f"memory={'on' if args.memory else 'off'}, "
+        f"end_at_goal={'on' if args.end_at_goal else 'off'}"
         + (f" (line of sight within {args.oracle_radius:g} m)" if args.areas == "oracle" else ""),
         "",
         f"pose difference: {json.dumps(quality)}",

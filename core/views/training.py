@@ -10,8 +10,10 @@ border of an area X_i or reaches its target (:func:`decision_due`), as in the pa
 ``memory`` (the default) the controller also remembers, during one trip, the targets it has
 just abandoned and prefers other candidates for a few steps
 (:class:`core.views.memory.TripMemory`; without it the robots cycle between two poses at the
-holes of image areas). Where no view is feasible the robot steps to a random neighbour, in
-training and in the greedy success rate alike (the live robot wanders there too). Nothing else
+holes of image areas). Where no view is feasible, or only views the robot stands at (a
+reached view gives no direction), the robot steps to a random neighbour, in training and in
+the greedy success rate alike (the live robot wanders there too, and never takes a view it
+stands at as its target: :mod:`server.teach_controller`). Nothing else
 steers the robot, so the greedy success rate measures the learned values -- with memory and
 the random steps, against untrained values under the same controller, since both search a
 little (:mod:`core.views.memory`). The learner sees only the feasible
@@ -197,15 +199,16 @@ def target_candidates(
     """(B, V) bool: the views a robot at each of ``poses`` may choose as its target.
 
     These are the feasible views -- the state's active fields -- less the ones the estimate
-    says the robot stands at (a view it has reached gives no direction to move in), unless
-    those are all it has; then less the views in ``avoid``, unless those are all that is left.
+    says the robot stands at (a view it has reached gives no direction to move in; a robot
+    left with none steps at random, as the live controller wanders); then less the views in
+    ``avoid``, unless those are all that is left.
 
     Args:
         poses: (B,) capture indices (the emulator's; the learner sees only these masks).
         avoid: (B, V) bool views not to choose while others remain
             (:meth:`TripMemory.avoid`), or None.
     """
-    cand = prefer_others(world.feasible_mask[poses], world.at_view[poses])
+    cand = world.feasible_mask[poses] & ~world.at_view[poses]
     return cand if avoid is None else prefer_others(cand, avoid)
 
 
@@ -243,9 +246,10 @@ def greedy_success(
     Every capture pose starts one robot (all simulated at once). Whenever a decision is
     due (:func:`decision_due`) a robot takes the highest-valued of its
     :func:`target_candidates` (with ``memory``: less the views its :class:`TripMemory`
-    avoids); every step it moves one grid step towards its target. A robot with no feasible
-    view steps to a random neighbour (drawn from ``rng``), as in :func:`train_task` and as the
-    live controller wanders, until some view is feasible again. Nothing but the values steers
+    avoids); every step it moves one grid step towards its target. A robot with no
+    candidate (no feasible view, or only those it stands at) steps to a random neighbour
+    (drawn from ``rng``), as in :func:`train_task` and as the live controller wanders, until
+    it has one again. Nothing but the values steers
     it where views are feasible (untrained values leave the robots outside the destination
     going back and forth).
 
@@ -368,7 +372,8 @@ def train_task(
     ends there), so the room's own views are learned too; with ``end_at_goal`` entering
     the destination instead ends the episode (``V(s') = 0``) and restarts the robot at a
     random pose. A pose with no feasible view makes the robot step to a random neighbour
-    (no update). With ``memory`` the controller remembers each trip (an epoch, or an episode
+    (no update); so does one whose feasible views are all stood at (their fields are
+    updated). With ``memory`` the controller remembers each trip (an epoch, or an episode
     with ``end_at_goal``) as :func:`greedy_success`'s does, and the success after each epoch
     is measured with the same controller.
 
@@ -405,14 +410,14 @@ def train_task(
         for _ in range(params.steps):
             feas = world.feasible[s]
             here = np.array([s])
-            if len(feas):
-                if decision_due(world, here, np.array([prev]), np.array([target]))[0]:
-                    avoid = trip.avoid() if trip is not None else None
-                    cand = np.flatnonzero(target_candidates(world, here, avoid)[0])
-                    chosen = choose(values, cand, eps, rng)
-                    if trip is not None:
-                        trip.decide(np.array([target]), np.array([chosen]))
-                    target = chosen
+            if len(feas) and decision_due(world, here, np.array([prev]), np.array([target]))[0]:
+                avoid = trip.avoid() if trip is not None else None
+                cand = np.flatnonzero(target_candidates(world, here, avoid)[0])
+                chosen = choose(values, cand, eps, rng) if len(cand) else -1
+                if trip is not None:
+                    trip.decide(np.array([target]), np.array([chosen]))
+                target = chosen
+            if len(feas) and target >= 0:
                 s2 = int(world.move[s, target])
             else:
                 step = nb[s][nb[s] >= 0]
