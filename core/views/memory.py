@@ -78,9 +78,9 @@ class TripMemory:
 def prefer_others(candidates: np.ndarray, drop: np.ndarray) -> np.ndarray:
     """(B, V) bool: each robot's ``candidates`` less its ``drop`` views, unless that leaves it
     none (then all its candidates). The rule by which
-    :func:`core.views.training.target_candidates` leaves out the views stood at and those
-    :meth:`TripMemory.avoid` names, and by which the live controller
-    (:mod:`server.teach_controller`) leaves out the latter.
+    :func:`core.views.training.target_candidates` and the live controller
+    (:mod:`server.teach_controller`) leave out the views :meth:`TripMemory.avoid` names
+    (the views stood at they leave out always).
 
     Args:
         candidates, drop: (B, V) bool.
