@@ -175,7 +175,7 @@ def test_the_teaching_dashboard_teaches_with_keys_and_refuses_a_bad_size(
         )
         expect(page.locator("#running")).to_have_text("the robot is learning Lab (explore 0.50)")
         expect(page.locator("#plan-views rect.target")).to_have_count(1, timeout=30_000)
-        page.click("#stop")  # the stop waits for a scan under way: seconds on a busy machine
+        page.click("#stop")  # queued behind the next step, which may wait for a late scan
         expect(page.locator("#message")).to_contain_text(
             "Stopped Lab: the robot is in manual mode", timeout=30_000
         )
