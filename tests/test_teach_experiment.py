@@ -140,8 +140,9 @@ def test_ctrl_c_stops_the_workers_and_says_so(tmp_path: Path) -> None:
     )  # fmt: skip
     try:
         def workers() -> list[str]:
-            # -ww: without it ps cuts each line at $COLUMNS (pytest sets it), and from a
-            # checkout with a longer path "multiprocessing.spawn" fell past the cut
+            # -ww: without it ps cuts its lines at 80 columns under pytest (where it finds no
+            # terminal width), and from a checkout with a longer path "multiprocessing.spawn"
+            # fell past the cut
             ps = subprocess.run(["ps", "-ww", "-o", "pid=,args=", "-g", str(process.pid)],
                                 capture_output=True, text=True).stdout  # fmt: skip
             return [line for line in ps.splitlines() if "multiprocessing.spawn" in line]
