@@ -3,6 +3,7 @@
 
 from __future__ import annotations
 
+import contextlib
 import json
 import re
 from pathlib import Path
@@ -163,6 +164,51 @@ def test_ctrl_c_stops_the_workers_and_says_so(tmp_path: Path) -> None:
         if process.poll() is None:
             os.killpg(process.pid, signal.SIGKILL)
             process.wait()
+
+
+def test_sigterm_stops_the_workers_and_says_so(tmp_path: Path) -> None:
+    """SIGTERM to ``pavlov`` alone (what ``kill PID`` or ``pkill`` sends) while its workers
+    compute the layout's pose differences: it says it was terminated, exits 143 and stops
+    its workers. Before, it died at once and left the workers waiting for good."""
+    import os
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    process = subprocess.Popen(
+        [sys.executable, "-m", "server", "experiment", "teach", "--quick", "--workers", "2",
+         "--out", str(tmp_path / "out")],
+        cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )  # fmt: skip
+    try:
+        def workers() -> list[str]:  # -ww: see test_ctrl_c_stops_the_workers_and_says_so
+            ps = subprocess.run(["ps", "-ww", "-o", "pid=,args=", "-g", str(process.pid)],
+                                capture_output=True, text=True).stdout  # fmt: skip
+            return [line for line in ps.splitlines() if "multiprocessing.spawn" in line]
+
+        deadline = time.monotonic() + 120
+        while not workers() and time.monotonic() < deadline and process.poll() is None:
+            time.sleep(0.5)
+        assert workers(), "no worker process started"
+        time.sleep(2.0)  # the workers at work
+        os.kill(process.pid, signal.SIGTERM)  # the parent only: the workers get nothing
+        _, err = process.communicate(timeout=60)
+        assert process.returncode == 143, err
+        assert err.rstrip().endswith("pavlov: terminated"), err
+        assert "Traceback" not in err, err
+        deadline = time.monotonic() + 10  # the pool's shutdown has joined them; ps may lag
+        while workers() and time.monotonic() < deadline:
+            time.sleep(0.2)
+        assert not workers()
+        assert not (tmp_path / "out" / "results.json").exists()
+    finally:
+        if process.poll() is None:
+            os.killpg(process.pid, signal.SIGKILL)
+            process.wait()
+        with contextlib.suppress(ProcessLookupError):
+            os.killpg(process.pid, signal.SIGKILL)  # workers left behind (before the fix)
 
 
 def test_no_worker_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
