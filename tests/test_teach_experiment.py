@@ -5,7 +5,12 @@ from __future__ import annotations
 
 import contextlib
 import json
+import os
 import re
+import signal
+import subprocess
+import sys
+import time
 from pathlib import Path
 
 import pytest
@@ -119,96 +124,86 @@ def test_worker_processes_compute_the_same_estimates() -> None:
     assert sum(cache.get(s, v).feasible for s, v in pairs) > 0
 
 
+def _workers(session: int) -> list[str]:
+    """The spawned worker processes in session ``session`` (``ps`` lines)."""
+    # -ww: without it ps cuts its lines at 80 columns under pytest (where it finds no terminal
+    # width), and from a checkout with a longer path "multiprocessing.spawn" fell past the cut
+    ps = subprocess.run(["ps", "-ww", "-o", "pid=,args=", "-g", str(session)],
+                        capture_output=True, text=True).stdout  # fmt: skip
+    return [line for line in ps.splitlines() if "multiprocessing.spawn" in line]
+
+
+def _start_teach(python_args: list[str], out: Path) -> subprocess.Popen:
+    """``pavlov experiment teach --quick --workers 2`` as ``python *python_args``, in a
+    session of its own (so its workers can be found and killed with it)."""
+    return subprocess.Popen(
+        [sys.executable, *python_args, "experiment", "teach", "--quick", "--workers", "2",
+         "--out", str(out)],
+        cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE, text=True, start_new_session=True,
+    )  # fmt: skip
+
+
+def _kill_session(process: subprocess.Popen) -> None:
+    """SIGKILL to ``process``'s session: the process if still running, and any worker it
+    left behind."""
+    with contextlib.suppress(ProcessLookupError):
+        os.killpg(process.pid, signal.SIGKILL)
+    if process.poll() is None:
+        process.wait()
+
+
+def _wait_for_workers(process: subprocess.Popen) -> None:
+    """Until ``process`` (started with ``start_new_session``) has workers, then 2 s more
+    for them to be at work."""
+    deadline = time.monotonic() + 120
+    while not _workers(process.pid) and time.monotonic() < deadline and process.poll() is None:
+        time.sleep(0.5)
+    assert _workers(process.pid), "no worker process started"
+    time.sleep(2.0)
+
+
 def test_ctrl_c_stops_the_workers_and_says_so(tmp_path: Path) -> None:
     """Ctrl-C (SIGINT to the process group, as a terminal sends it) while worker processes
     compute the layout's pose differences: ``pavlov`` says it was interrupted, exits 130
     and leaves no worker behind."""
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
-
     # ``pavlov`` as ``python -m server`` runs it, with Python's own Ctrl-C handler even where
     # this test was started with SIGINT ignored (a background job of a script).
     pavlov = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
               "from server.cli import main; sys.exit(main())")  # fmt: skip
-    process = subprocess.Popen(
-        [sys.executable, "-c", pavlov, "experiment", "teach", "--quick", "--workers", "2",
-         "--out", str(tmp_path / "out")],
-        cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True, start_new_session=True,
-    )  # fmt: skip
+    process = _start_teach(["-c", pavlov], tmp_path / "out")
     try:
-        def workers() -> list[str]:
-            # -ww: without it ps cuts its lines at 80 columns under pytest (where it finds no
-            # terminal width), and from a checkout with a longer path "multiprocessing.spawn"
-            # fell past the cut
-            ps = subprocess.run(["ps", "-ww", "-o", "pid=,args=", "-g", str(process.pid)],
-                                capture_output=True, text=True).stdout  # fmt: skip
-            return [line for line in ps.splitlines() if "multiprocessing.spawn" in line]
-
-        deadline = time.monotonic() + 120
-        while not workers() and time.monotonic() < deadline and process.poll() is None:
-            time.sleep(0.5)
-        assert workers(), "no worker process started"
-        time.sleep(2.0)  # the workers at work
+        _wait_for_workers(process)
         os.killpg(process.pid, signal.SIGINT)
         _, err = process.communicate(timeout=60)
         assert process.returncode == 130, err
         assert err.rstrip().endswith("pavlov: interrupted"), err
         assert "Traceback" not in err, err
-        assert not workers()
+        assert not _workers(process.pid)
         assert not (tmp_path / "out" / "results.json").exists()
     finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait()
+        _kill_session(process)
 
 
 def test_sigterm_stops_the_workers_and_says_so(tmp_path: Path) -> None:
     """SIGTERM to ``pavlov`` alone (what ``kill PID`` or ``pkill`` sends) while its workers
     compute the layout's pose differences: it says it was terminated, exits 143 and stops
     its workers. Before, it died at once and left the workers waiting for good."""
-    import os
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    process = subprocess.Popen(
-        [sys.executable, "-m", "server", "experiment", "teach", "--quick", "--workers", "2",
-         "--out", str(tmp_path / "out")],
-        cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE, text=True, start_new_session=True,
-    )  # fmt: skip
+    process = _start_teach(["-m", "server"], tmp_path / "out")
     try:
-        def workers() -> list[str]:  # -ww: see test_ctrl_c_stops_the_workers_and_says_so
-            ps = subprocess.run(["ps", "-ww", "-o", "pid=,args=", "-g", str(process.pid)],
-                                capture_output=True, text=True).stdout  # fmt: skip
-            return [line for line in ps.splitlines() if "multiprocessing.spawn" in line]
-
-        deadline = time.monotonic() + 120
-        while not workers() and time.monotonic() < deadline and process.poll() is None:
-            time.sleep(0.5)
-        assert workers(), "no worker process started"
-        time.sleep(2.0)  # the workers at work
+        _wait_for_workers(process)
         os.kill(process.pid, signal.SIGTERM)  # the parent only: the workers get nothing
         _, err = process.communicate(timeout=60)
         assert process.returncode == 143, err
         assert err.rstrip().endswith("pavlov: terminated"), err
         assert "Traceback" not in err, err
         deadline = time.monotonic() + 10  # the pool's shutdown has joined them; ps may lag
-        while workers() and time.monotonic() < deadline:
+        while _workers(process.pid) and time.monotonic() < deadline:
             time.sleep(0.2)
-        assert not workers()
+        assert not _workers(process.pid)
         assert not (tmp_path / "out" / "results.json").exists()
     finally:
-        if process.poll() is None:
-            os.killpg(process.pid, signal.SIGKILL)
-            process.wait()
-        with contextlib.suppress(ProcessLookupError):
-            os.killpg(process.pid, signal.SIGKILL)  # workers left behind (before the fix)
+        _kill_session(process)
 
 
 def test_no_worker_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture) -> None:
