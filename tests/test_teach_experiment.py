@@ -99,6 +99,26 @@ def test_a_number_of_views_out_of_range_is_refused(
 PAPER_PLAN = Path(__file__).resolve().parents[1] / "docs/results/teach/paper_map/map.json"
 
 
+@pytest.fixture(scope="module")
+def paper_plan():
+    """The paper-like floor's world, capture grid, 43 views spread without views ahead (no
+    pose differences needed) and their line of sight: captured once for the tests that
+    teach it with ideal areas."""
+    from core.experiments.teach import experiment_views, views_in_sight
+
+    world, capture, views = experiment_views(str(PAPER_PLAN), 0, ahead=False)
+    return world, capture, views, views_in_sight(world, capture, views)
+
+
+def _ideal_areas(plan, radius: float):
+    """The view world of ``plan``'s ideal areas: line of sight within ``radius`` metres."""
+    from core.experiments.teach import oracle_estimates
+    from core.views.training import build_view_world
+
+    world, capture, views, sight = plan
+    return build_view_world(capture, views, oracle_estimates(world, capture, views, radius, sight))
+
+
 def test_worker_processes_compute_the_same_estimates() -> None:
     """Pose differences computed by two worker processes equal those computed here, field by
     field, and land in the cache."""
@@ -215,7 +235,7 @@ def test_no_worker_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture) -> 
     assert "argument --workers: must be at least 1, got 0" in capsys.readouterr().err
 
 
-def test_the_paper_plan_is_taught_with_ideal_areas() -> None:
+def test_the_paper_plan_is_taught_with_ideal_areas(paper_plan) -> None:
     """On a floor like the paper's Figure 3 (one corridor, rooms A, B and the Lab off it)
     with ideal areas, the paper's learning (epsilon-rejection, its parameters, 50 epochs of
     100 steps) teaches every task from every pose. Over these views (spread, no views
@@ -224,14 +244,13 @@ def test_the_paper_plan_is_taught_with_ideal_areas() -> None:
     (``docs/results/teach/paper_map/oracle/``)."""
     import numpy as np
 
-    from core.experiments.teach import TASKS, experiment_views, oracle_estimates, views_in_sight
+    from core.experiments.teach import TASKS
     from core.views.teacher import EmulatedTeacher
-    from core.views.training import build_view_world, destination_mask, train_task
+    from core.views.training import destination_mask, train_task
 
-    world, capture, views = experiment_views(str(PAPER_PLAN), 0, ahead=False)
+    world, capture, views, _ = paper_plan
     assert len(capture) == 168 and len(views) == 43
-    sight = views_in_sight(world, capture, views)
-    areas = build_view_world(capture, views, oracle_estimates(world, capture, views, 8.0, sight))
+    areas = _ideal_areas(paper_plan, 8.0)
     for task in TASKS:
         teacher = EmulatedTeacher(world, task)
         run = train_task(areas, teacher, np.random.default_rng([0, 7, 0]))
@@ -275,7 +294,7 @@ def test_the_built_in_map_is_taught_with_ideal_areas_over_its_views() -> None:
     assert sum(r >= 0.95 for r in runs) >= 8, runs
 
 
-def test_episodes_that_end_at_the_goal_leave_the_rooms_inner_views_untaught() -> None:
+def test_episodes_that_end_at_the_goal_leave_the_rooms_inner_views_untaught(paper_plan) -> None:
     """``end_at_goal`` (``--end-at-goal``): entering the destination ends the episode with
     V(s') = 0 and the robot restarts outside, so a field active only inside the destination
     is never updated, while the default (every step inside rewarded) raises it towards
@@ -283,14 +302,13 @@ def test_episodes_that_end_at_the_goal_leave_the_rooms_inner_views_untaught() ->
     in a room is seen through its door), both teach every room from every pose (seed 0)."""
     import numpy as np
 
-    from core.experiments.teach import TASKS, experiment_views, oracle_estimates, views_in_sight
+    from core.experiments.teach import TASKS
     from core.views.teacher import EmulatedTeacher
-    from core.views.training import build_view_world, destination_mask, train_task
+    from core.views.training import destination_mask, train_task
     from core.views.values import init_values
 
-    world, capture, views = experiment_views(str(PAPER_PLAN), 0, ahead=False)
-    sight = views_in_sight(world, capture, views)
-    areas = build_view_world(capture, views, oracle_estimates(world, capture, views, 5.0, sight))
+    world, _, views, _ = paper_plan
+    areas = _ideal_areas(paper_plan, 5.0)
     fresh = init_values(1, len(views), np.random.default_rng([0, 7, 0]))[0]
     for task in TASKS:
         teacher = EmulatedTeacher(world, task)
