@@ -114,6 +114,12 @@ NOISE_STD = float(np.sqrt(5.0))
 LUMA = np.array((0.299, 0.587, 0.114))
 """ITU-R BT.601 luma weights, for the grey panorama."""
 
+
+def _luma(rgb: np.ndarray) -> np.ndarray:
+    """(...) float64 grey of (..., 3) RGB by :data:`LUMA`: products and two sums, not a
+    matrix product, whose BLAS kernel (and its fused multiply-adds) differs by CPU."""
+    return rgb[..., 0] * LUMA[0] + rgb[..., 1] * LUMA[1] + rgb[..., 2] * LUMA[2]
+
 _SLOTS = 6
 _WALL, _POSTER, _BAND, _SKIRT, _RIM, _CAN = range(_SLOTS)
 _FLOOR, _CEILING = _SLOTS, _SLOTS + 1
@@ -205,8 +211,8 @@ def render_panorama(
         world, np.array([x, y]), directions, np.ones(width), focal, height, camera_height,
         lighting,
     )
-    region = np.rint(frame.region_rgb @ LUMA).astype(np.uint8)
-    backdrop = np.rint(frame.backdrop_rgb @ LUMA).astype(np.uint8)
+    region = np.rint(_luma(frame.region_rgb)).astype(np.uint8)
+    backdrop = np.rint(_luma(frame.backdrop_rgb)).astype(np.uint8)
     image = np.where(frame.backdrop, backdrop[:, None], region.take(frame.flat))
     return _add_noise(np.roll(image, -whole, axis=1), rng)
 
@@ -433,10 +439,11 @@ def _can_columns(
             silhouette.
     """
     to_can = np.asarray(center, dtype=np.float64) - origin
-    along = directions @ to_can
-    miss_sq = float(to_can @ to_can) - along * along
+    along = directions[:, 0] * to_can[0] + directions[:, 1] * to_can[1]
+    far_sq = float(to_can[0] * to_can[0] + to_can[1] * to_can[1])
+    miss_sq = far_sq - along * along
     inside = radius * radius - miss_sq
-    hit = (inside > 0.0) & (along > 0.0) & (float(to_can @ to_can) > radius * radius)
+    hit = (inside > 0.0) & (along > 0.0) & (far_sq > radius * radius)
     root = np.sqrt(np.maximum(inside, 0.0))
     length = np.where(hit, along - root, np.inf)
     facing = root / radius  # cos of the angle between the ray and the surface normal

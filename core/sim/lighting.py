@@ -89,7 +89,9 @@ class Lighting:
         if self.amplitude == 0.0:
             return np.full(xy.shape[:-1], self.gain)
         k = np.asarray(self.wave_vectors, dtype=np.float64)  # (2, 2)
-        waves = np.sin(xy @ k.T + np.asarray(self.phases))  # (..., 2)
+        # products and a sum, not a matrix product (whose BLAS kernel differs by CPU)
+        phase = xy[..., :1] * k[:, 0] + xy[..., 1:] * k[:, 1]  # (..., 2) = xy @ k.T
+        waves = np.sin(phase + np.asarray(self.phases))  # (..., 2)
         return self.gain * (1.0 + self.amplitude * 0.5 * (waves[..., 0] + waves[..., 1]))
 
     def channel_gains(self) -> np.ndarray:

@@ -66,6 +66,13 @@ MIN_STRUCTURE_VERIFY = 0.03
 """Profile RMS above which an agreeing column counts in the verification."""
 MATCH_RMS = 0.06
 """Largest RMS profile difference of two corresponding columns."""
+PROFILE_QUANTUM = 2.0**-12
+"""The column profiles are rounded to multiples of this (log grey): far below
+:data:`MATCH_RMS`, and it makes their products exact. Profile values lie within
+``log(263 / 8) < 3.5`` of zero, so in float64 every product is a multiple of ``2**-24`` below
+12.25 and every sum of :data:`WALL_HEIGHTS`' 18 products is exact, whatever order the
+BLAS kernel the CPU gets sums them in (an AVX-512 kernel and an AVX2 one summed the
+unrounded float32 products differently, and correspondences at the threshold flipped)."""
 RANGE_TOL = 0.1
 """Largest ``|log(rho_observed / rho_predicted)|`` of a geometric fit."""
 MIN_AGREEING = 70
@@ -118,6 +125,7 @@ def column_features(panorama: np.ndarray, rho: np.ndarray) -> ColumnFeatures:
     prof = logs[rows, np.arange(WIDTH)[:, None]]  # (W, Z)
     prof -= prof.mean(axis=1, keepdims=True)
     prof[~known] = 0.0
+    prof = np.round(prof / PROFILE_QUANTUM) * PROFILE_QUANTUM  # exact: a power of two
     rms = np.sqrt((prof**2).mean(axis=1))
     chosen = np.flatnonzero(known & (rms > MIN_STRUCTURE))
     r = np.where(known, rho, 0.0)
@@ -133,8 +141,10 @@ def _peaks(view: ColumnFeatures, cur: ColumnFeatures) -> list[tuple[float, np.nd
     a, b = cur.chosen, view.chosen
     if len(a) < 3 or len(b) < 3:
         return []
-    pa, pb = cur.chosen_profiles, view.chosen_profiles
-    dist = (pa**2).sum(1)[:, None] + (pb**2).sum(1)[None] - 2.0 * pa @ pb.T
+    pa = cur.chosen_profiles.astype(np.float64)
+    pb = view.chosen_profiles.astype(np.float64)
+    # exact in float64 in any summation order (PROFILE_QUANTUM): the same on every CPU
+    dist = (pa**2).sum(1)[:, None] + (pb**2).sum(1)[None] - 2.0 * (pa @ pb.T)
     m = min(3, len(b))
     # a stable sort, not argpartition: NumPy's partition differs by CPU (AVX-512 sorts) in
     # which of equal distances it keeps, and repeated textures give equal ones

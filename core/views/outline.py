@@ -191,8 +191,10 @@ def gather(padded: np.ndarray, pts: np.ndarray, hyp: np.ndarray) -> np.ndarray:
 
 
 def rotate_points(pts: np.ndarray, rot: float) -> np.ndarray:
-    c, s = np.cos(rot), np.sin(rot)
-    return (pts @ np.array([[c, s], [-s, c]], dtype=np.float32)).astype(np.float32)
+    c, s = np.float32(np.cos(rot)), np.float32(np.sin(rot))
+    x, y = pts[:, 0], pts[:, 1]
+    # products and one sum each, not a matrix product (a BLAS kernel's FMA differs by CPU)
+    return np.column_stack([x * c - y * s, x * s + y * c]).astype(np.float32)
 
 
 def slide_outline(

@@ -169,7 +169,7 @@ nothing to vote with, and its silence there is no evidence. On the paper-like fl
 features' links along it were lost (the Lab's homing bound fell from 0.988 to 0.435). On the
 built-in map, 2.4% of the capture poses have fewer than 6; with 6 the rule rejects 40 of the
 77 corridor aliases (51 without it) and loses 16 right pairs (49)."""
-ESTIMATOR_VERSION = "9"
+ESTIMATOR_VERSION = "10"
 """Names what :func:`pose_difference` computes, for caches of its estimates: change it
 with anything that changes an estimate (3: features, floor outline and column check; 4: the
 floor grey of a row voted by the columns still showing floor; 5: the features' and the
@@ -177,7 +177,10 @@ columns' agreement makes a pair feasible; 6: the column check rejects stored wal
 floor; 7: near pairs also agree at the columns' rotation; 8: independent of NumPy's CPU loops --
 ties in the column check broken by index, transcendental results rounded,
 :mod:`core.views.stable`; 9: the features' feasible pairs need the columns' support,
-:data:`MIN_SUPPORTING_COLUMNS`, where the columns can judge, :data:`MIN_JUDGING_COLUMNS`)."""
+:data:`MIN_SUPPORTING_COLUMNS`, where the columns can judge, :data:`MIN_JUDGING_COLUMNS`;
+10: independent of the BLAS kernel picked for the CPU -- no matrix products or BLAS norms of
+inexact floats, the column profiles rounded so that their product is exact,
+:data:`core.views.columns.PROFILE_QUANTUM`)."""
 AT_VIEW_DISTANCE = 0.5
 """Estimated distance (camera heights) below which the robot is at the view."""
 
@@ -335,7 +338,7 @@ varies slowly across the panorama and between runs, a place's edges do not."""
 def _detail_fft(panorama: np.ndarray) -> np.ndarray:
     profile = panorama.mean(axis=0, dtype=np.float64)
     detail = profile - uniform_filter1d(profile, DETAIL_WINDOW, mode="wrap")
-    detail /= np.linalg.norm(detail) + 1e-9
+    detail /= np.sqrt((detail * detail).sum()) + 1e-9  # not np.linalg.norm: BLAS, by CPU
     return np.fft.rfft(detail)
 
 
@@ -523,10 +526,14 @@ def _direction_given_rotation(
     vec_inf = vec[informative]
     hyp = vec_inf / size[informative, None]
     cos_tol = np.cos(np.radians(INLIER_DEG))
-    agree = (hyp @ hyp.T) > cos_tol
+    # cosines as products and one sum each, not a matrix product: a BLAS kernel's FMA and
+    # summation order differ by CPU, and cosines at the tolerance flipped
+    hx, hy = hyp[:, 0], hyp[:, 1]
+    agree = (hx[:, None] * hx[None] + hy[:, None] * hy[None]) > cos_tol
     inl = agree[int(np.argmax(np.count_nonzero(agree, axis=1)))]
     total = vec_inf[inl].sum(axis=0)
-    inl = (hyp @ (total / (np.linalg.norm(total) + 1e-12))) > cos_tol  # one refinement
+    unit = total / (float(np.hypot(total[0], total[1])) + 1e-12)
+    inl = (hx * unit[0] + hy * unit[1]) > cos_tol  # one refinement
     if inl.any():
         total = vec_inf[inl].sum(axis=0)
     n_in = int(inl.sum())

@@ -13,7 +13,10 @@ divide: correctly rounded IEEE operations, the same on every CPU), far above any
 and far below any threshold, so that two machines agree unless a value falls within a last
 bit of a rounding boundary (about one value in a million). (The other CPU-dependent part was
 NumPy's ``argpartition``, which keeps different ones of equal values on different CPUs:
-:mod:`core.views.columns` sorts stably.)
+:mod:`core.views.columns` sorts stably.) The BLAS kernel is the third: OpenBLAS picks one by
+the CPU too, and its matrix products and norms sum in other orders, with or without fused
+multiply-adds; the estimator takes its cosines and norms elementwise and makes its one
+matrix product exact (:data:`core.views.columns.PROFILE_QUANTUM`).
 """
 
 from __future__ import annotations
