@@ -173,14 +173,14 @@ def _kill_session(process: subprocess.Popen) -> None:
         process.wait()
 
 
-def _wait_for_workers(process: subprocess.Popen) -> None:
-    """Until ``process`` (started with ``start_new_session``) has workers, then 2 s more
-    for them to be at work."""
+def _wait_for_workers(process: subprocess.Popen, settle: float = 2.0) -> None:
+    """Until ``process`` (started with ``start_new_session``) has workers, then ``settle``
+    seconds more for them to be at work."""
     deadline = time.monotonic() + 120
     while not _workers(process.pid) and time.monotonic() < deadline and process.poll() is None:
-        time.sleep(0.5)
+        time.sleep(0.05)
     assert _workers(process.pid), "no worker process started"
-    time.sleep(2.0)
+    time.sleep(settle)
 
 
 def test_ctrl_c_stops_the_workers_and_says_so(tmp_path: Path) -> None:
@@ -205,13 +205,16 @@ def test_ctrl_c_stops_the_workers_and_says_so(tmp_path: Path) -> None:
         _kill_session(process)
 
 
-def test_sigterm_stops_the_workers_and_says_so(tmp_path: Path) -> None:
-    """SIGTERM to ``pavlov`` alone (what ``kill PID`` or ``pkill`` sends) while its workers
+@pytest.mark.parametrize("settle", [0.0, 2.0], ids=["starting", "at work"])
+def test_sigterm_stops_the_workers_and_says_so(tmp_path: Path, settle: float) -> None:
+    """SIGTERM to ``pavlov`` alone (what ``kill PID`` or ``pkill`` sends) as soon as its
+    first worker shows (while the capture grid is still being written to it), or once they
     compute the layout's pose differences: it says it was terminated, exits 143 and stops
-    its workers. Before, it died at once and left the workers waiting for good."""
+    its workers. Before, it died at once and left the workers waiting for good; and a
+    SIGTERM during the start left a worker's traceback (``pickle data was truncated``)."""
     process = _start_teach(["-m", "server"], tmp_path / "out")
     try:
-        _wait_for_workers(process)
+        _wait_for_workers(process, settle)
         os.kill(process.pid, signal.SIGTERM)  # the parent only: the workers get nothing
         _, err = process.communicate(timeout=60)
         assert process.returncode == 143, err

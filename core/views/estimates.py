@@ -95,6 +95,8 @@ seconds to start."""
 def _setup_worker(capture: CaptureSet) -> None:
     # Ctrl-C reaches the whole process group: the caller stops the pool, a worker just ends.
     signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if hasattr(signal, "pthread_sigmask"):  # blocked by the caller's _interrupts_held
+        signal.pthread_sigmask(signal.SIG_UNBLOCK, {signal.SIGTERM})  # the pool's terminate
     _WORKER["estimates"] = CaptureEstimates(capture)
 
 
@@ -117,15 +119,17 @@ def _one_blas_thread() -> Iterator[None]:
 
 
 @contextlib.contextmanager
-def _sigint_held() -> Iterator[None]:
-    """SIGINT held back in this thread while inside (delivered on leaving) and blocked in
-    the processes started inside. Starting a worker writes the capture grid down a pipe
-    while the worker starts up (seconds); Ctrl-C in the middle would leave the worker a
-    truncated start and a traceback."""
+def _interrupts_held() -> Iterator[None]:
+    """SIGINT and SIGTERM held back in this thread while inside (delivered on leaving) and
+    blocked in the processes started inside (a worker unblocks SIGTERM once it has started,
+    :func:`_setup_worker`). Starting a worker writes the capture grid down a pipe while the
+    worker starts up (seconds); Ctrl-C, or a SIGTERM that ``pavlov`` turns into an
+    exception, in the middle would leave the worker a truncated start and a traceback
+    (seen with SIGTERM on a busy machine: ``pickle data was truncated``)."""
     if not hasattr(signal, "pthread_sigmask"):
         yield
         return
-    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT})
+    before = signal.pthread_sigmask(signal.SIG_BLOCK, {signal.SIGINT, signal.SIGTERM})
     try:
         yield
     finally:
@@ -180,7 +184,7 @@ def compute_estimates(
         # At most two chunks per worker in flight, so that leaving early (an interrupt, or
         # the interpreter exiting, which waits for submitted work) waits a few seconds. The
         # first submits start the workers.
-        with _sigint_held():
+        with _interrupts_held():
             for chunk in islice(queue, 2 * workers):
                 inflight.append((chunk, pool.submit(_estimate_pairs, chunk)))
         while inflight:
