@@ -9,7 +9,7 @@ from core.sim.camera import render_panorama
 from core.sim.lighting import Lighting
 from core.views.posediff import extract_features, pose_difference
 from core.views.scan import StoredViewIndex, scan
-from core.views.vocabulary import Vocabulary
+from core.views.vocabulary import QUANTUM, Vocabulary
 from core.world import load_world
 
 
@@ -51,10 +51,26 @@ def test_vectors_are_unit_and_words_seen_everywhere_weigh_nothing(stored):
     assert np.allclose(vocab.idf, np.log(31.0 / (df + 1.0)), atol=1e-6)
     assert vocab.idf.min() >= 0.0
     assert np.allclose(vectors, np.stack([vocab.vector(f) for f in stored]), atol=1e-6)
-    assert np.allclose(np.linalg.norm(vectors, axis=1), 1.0, atol=1e-5)
+    assert np.allclose(np.linalg.norm(vectors, axis=1), 1.0, atol=1e-3)  # rounded entries
     assert (vectors >= 0).all()
     # A view is its own best match.
     assert np.array_equal(np.argmax(vectors @ vectors.T, axis=1), np.arange(len(stored)))
+
+
+def test_the_rankings_cosines_are_exact_in_any_summation_order(world, stored):
+    """The vectors' entries are multiples of QUANTUM, so the float32 product the ranking
+    takes (a BLAS kernel, which differs by CPU) is exact: it equals the float64 sum, and the
+    sum taken backwards. Unrounded vectors gave other last bits."""
+    index = StoredViewIndex.build(stored, np.random.default_rng(0))
+    current = index.vocabulary.vector(_feat(world, (9.0, 4.0, 0.3)))
+    assert np.array_equal(np.round(index.vectors / QUANTUM) * QUANTUM, index.vectors)
+    products = index.vectors.astype(np.float64) * current.astype(np.float64)
+    blas = index.vectors @ current
+    assert np.array_equal(blas, products.sum(axis=1))
+    assert np.array_equal(blas, np.cumsum(products[:, ::-1], axis=1)[:, -1])
+    raw = np.sqrt(np.arange(1, 1025, dtype=np.float32))
+    raw /= np.float32(np.linalg.norm(raw))
+    assert raw @ raw != (raw.astype(np.float64) ** 2)[::-1].sum()
 
 
 def test_the_same_seed_draws_the_same_vocabulary(stored):

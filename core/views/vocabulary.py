@@ -37,11 +37,18 @@ import numpy as np
 from core.views import stable
 from core.views.posediff import PanoramaFeatures
 
-__all__ = ["WORDS", "Vocabulary"]
+__all__ = ["QUANTUM", "WORDS", "Vocabulary"]
 
 WORDS = 1024
 """Words in the vocabulary (fewer if the stored views hold fewer descriptors). 512 ranked a
 little worse (0.80 at k = 8), 2048 no better and twice as slow to assign."""
+
+
+QUANTUM = 2.0**-11
+"""The vectors' entries are rounded to multiples of this. They are not negative and a
+vector's norm is about 1, so every partial sum of the products of two vectors is a multiple
+of ``2**-22`` below 2, exact in float32: the scan's ranking is the same whatever order the
+CPU's BLAS kernel sums in (a cosine moves by about 1e-3)."""
 
 
 @dataclass(frozen=True)
@@ -117,7 +124,10 @@ class Vocabulary:
         return self._unit(np.bincount(self.assign(features), minlength=len(self)))
 
     def _unit(self, counts: np.ndarray) -> np.ndarray:
-        """(W,) float32 unit ``sqrt(counts) * idf`` of (W,) word counts (zero if none)."""
+        """(W,) float32 unit ``sqrt(counts) * idf`` of (W,) word counts (zero if none),
+        rounded to multiples of :data:`QUANTUM`."""
         vec = np.sqrt(counts.astype(np.float32)) * self.idf
-        norm = float(np.linalg.norm(vec))
-        return vec / norm if norm > 0.0 else vec
+        norm = float(np.sqrt((vec.astype(np.float64) ** 2).sum()))  # not BLAS: the same anywhere
+        if norm == 0.0:
+            return vec
+        return (np.round(vec / norm / QUANTUM) * QUANTUM).astype(np.float32)
