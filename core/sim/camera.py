@@ -120,6 +120,7 @@ def _luma(rgb: np.ndarray) -> np.ndarray:
     matrix product, whose BLAS kernel (and its fused multiply-adds) differs by CPU."""
     return rgb[..., 0] * LUMA[0] + rgb[..., 1] * LUMA[1] + rgb[..., 2] * LUMA[2]
 
+
 _SLOTS = 6
 _WALL, _POSTER, _BAND, _SKIRT, _RIM, _CAN = range(_SLOTS)
 _FLOOR, _CEILING = _SLOTS, _SLOTS + 1
