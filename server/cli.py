@@ -7,13 +7,10 @@ one line on stderr (``pavlov: ...``) and exits with status 2.
 from __future__ import annotations
 
 import argparse
-import contextlib
 import importlib
 import os
-import signal
 import sys
-import threading
-from collections.abc import Callable, Iterator, Sequence
+from collections.abc import Callable, Sequence
 from pathlib import Path
 from typing import Any
 
@@ -26,6 +23,7 @@ from sqlalchemy import Engine  # noqa: E402
 from sqlalchemy.orm import Session  # noqa: E402
 
 from core.experiments import args as arg_types  # noqa: E402
+from core.experiments.signals import EXIT_TERMINATED, Terminated, sigterm_unwinds  # noqa: E402
 from core.labels import DIRECTIONS, FEATURES  # noqa: E402
 from core.world import MapError, load_world  # noqa: E402
 from core.world.model import World  # noqa: E402
@@ -48,33 +46,6 @@ EXIT_USAGE = 2
 """Exit status for bad input: a bad map, an unreachable database, an unknown experiment."""
 EXIT_INTERRUPTED = 130
 """Exit status after Ctrl-C (128 + SIGINT, as a shell reports it)."""
-EXIT_TERMINATED = 143
-"""Exit status after SIGTERM during an experiment (128 + SIGTERM)."""
-
-
-class Terminated(BaseException):
-    """SIGTERM arrived during an experiment (a ``BaseException``, as KeyboardInterrupt is,
-    so that no ``except Exception`` swallows it on the way out)."""
-
-
-@contextlib.contextmanager
-def _sigterm_unwinds() -> Iterator[None]:
-    """SIGTERM raises :class:`Terminated` while inside, so the code on the way out runs: a
-    process pool's ``with`` block stops its workers. Python's default, dying at once, left
-    the experiment's spawned workers waiting on their pipes for good (seen after a
-    ``pkill``). Only in the main thread, where signal handlers can be set."""
-    if threading.current_thread() is not threading.main_thread():
-        yield
-        return
-
-    def terminated(signum: int, frame: object) -> None:
-        raise Terminated
-
-    before = signal.signal(signal.SIGTERM, terminated)
-    try:
-        yield
-    finally:
-        signal.signal(signal.SIGTERM, before)
 
 
 class CliError(Exception):
@@ -452,7 +423,7 @@ def _experiment(args: argparse.Namespace) -> int:
         raise CliError(f"unknown experiment {name!r}{_known_experiments()}") from error
     if not callable(getattr(module, "main", None)):
         raise CliError(f"unknown experiment {name!r}: {module_name} has no main(argv)")
-    with _sigterm_unwinds():
+    with sigterm_unwinds():
         if name == "teach":  # its pose-difference cache may live in the database (--db)
             engines: list[Engine] = []
             try:

@@ -154,10 +154,12 @@ def _workers(session: int) -> list[str]:
 
 
 def _start_teach(python_args: list[str], out: Path) -> subprocess.Popen:
-    """``pavlov experiment teach --quick --workers 2`` as ``python *python_args``, in a
-    session of its own (so its workers can be found and killed with it)."""
+    """``pavlov experiment teach --quick --workers 2`` as ``python *python_args`` (or the
+    module itself, ``python -m core.experiments.teach --quick --workers 2``), in a session of
+    its own (so its workers can be found and killed with it)."""
+    command = [] if python_args[-1] == "core.experiments.teach" else ["experiment", "teach"]
     return subprocess.Popen(
-        [sys.executable, *python_args, "experiment", "teach", "--quick", "--workers", "2",
+        [sys.executable, *python_args, *command, "--quick", "--workers", "2",
          "--out", str(out)],
         cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True, start_new_session=True,
@@ -205,20 +207,28 @@ def test_ctrl_c_stops_the_workers_and_says_so(tmp_path: Path) -> None:
         _kill_session(process)
 
 
-@pytest.mark.parametrize("settle", [0.0, 2.0], ids=["starting", "at work"])
-def test_sigterm_stops_the_workers_and_says_so(tmp_path: Path, settle: float) -> None:
+@pytest.mark.parametrize(
+    ("module", "settle", "says"),
+    [("server", 0.0, "pavlov"), ("server", 2.0, "pavlov"),
+     ("core.experiments.teach", 2.0, "teach")],
+    ids=["starting", "at work", "the module run directly"],
+)  # fmt: skip
+def test_sigterm_stops_the_workers_and_says_so(
+    tmp_path: Path, module: str, settle: float, says: str
+) -> None:
     """SIGTERM to ``pavlov`` alone (what ``kill PID`` or ``pkill`` sends) as soon as its
     first worker shows (while the capture grid is still being written to it), or once they
     compute the layout's pose differences: it says it was terminated, exits 143 and stops
     its workers. Before, it died at once and left the workers waiting for good; and a
-    SIGTERM during the start left a worker's traceback (``pickle data was truncated``)."""
-    process = _start_teach(["-m", "server"], tmp_path / "out")
+    SIGTERM during the start left a worker's traceback (``pickle data was truncated``). The
+    experiment module run as a script does the same (before: it died at once)."""
+    process = _start_teach(["-m", module], tmp_path / "out")
     try:
         _wait_for_workers(process, settle)
         os.kill(process.pid, signal.SIGTERM)  # the parent only: the workers get nothing
         _, err = process.communicate(timeout=60)
         assert process.returncode == 143, err
-        assert err.rstrip().endswith("pavlov: terminated"), err
+        assert err.rstrip().endswith(f"{says}: terminated"), err
         assert "Traceback" not in err, err
         deadline = time.monotonic() + 10  # the pool's shutdown has joined them; ps may lag
         while _workers(process.pid) and time.monotonic() < deadline:

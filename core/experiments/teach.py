@@ -528,4 +528,6 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
 
 
 if __name__ == "__main__":
-    raise SystemExit(main(sys.argv[1:]))
+    from core.experiments.signals import run_main
+
+    raise SystemExit(run_main(main, sys.argv[1:], "teach"))
