@@ -153,14 +153,15 @@ def _workers(session: int) -> list[str]:
     return [line for line in ps.splitlines() if "multiprocessing.spawn" in line]
 
 
+PAVLOV_TEACH = ["-m", "server", "experiment", "teach"]
+"""``pavlov experiment teach`` as ``python`` arguments."""
+
+
 def _start_teach(python_args: list[str], out: Path) -> subprocess.Popen:
-    """``pavlov experiment teach --quick --workers 2`` as ``python *python_args`` (or the
-    module itself, ``python -m core.experiments.teach --quick --workers 2``), in a session of
-    its own (so its workers can be found and killed with it)."""
-    command = [] if python_args[-1] == "core.experiments.teach" else ["experiment", "teach"]
+    """``python *python_args --quick --workers 2 --out OUT`` (the teaching experiment), in a
+    session of its own (so its workers can be found and killed with it)."""
     return subprocess.Popen(
-        [sys.executable, *python_args, *command, "--quick", "--workers", "2",
-         "--out", str(out)],
+        [sys.executable, *python_args, "--quick", "--workers", "2", "--out", str(out)],
         cwd=Path(__file__).resolve().parents[1], stdout=subprocess.PIPE,
         stderr=subprocess.PIPE, text=True, start_new_session=True,
     )  # fmt: skip
@@ -193,7 +194,7 @@ def test_ctrl_c_stops_the_workers_and_says_so(tmp_path: Path) -> None:
     # this test was started with SIGINT ignored (a background job of a script).
     pavlov = ("import signal, sys; signal.signal(signal.SIGINT, signal.default_int_handler); "
               "from server.cli import main; sys.exit(main())")  # fmt: skip
-    process = _start_teach(["-c", pavlov], tmp_path / "out")
+    process = _start_teach(["-c", pavlov, "experiment", "teach"], tmp_path / "out")
     try:
         _wait_for_workers(process)
         os.killpg(process.pid, signal.SIGINT)
@@ -208,13 +209,13 @@ def test_ctrl_c_stops_the_workers_and_says_so(tmp_path: Path) -> None:
 
 
 @pytest.mark.parametrize(
-    ("module", "settle", "says"),
-    [("server", 0.0, "pavlov"), ("server", 2.0, "pavlov"),
-     ("core.experiments.teach", 2.0, "teach")],
+    ("python_args", "settle", "says"),
+    [(PAVLOV_TEACH, 0.0, "pavlov"), (PAVLOV_TEACH, 2.0, "pavlov"),
+     (["-m", "core.experiments.teach"], 2.0, "teach")],
     ids=["starting", "at work", "the module run directly"],
 )  # fmt: skip
 def test_sigterm_stops_the_workers_and_says_so(
-    tmp_path: Path, module: str, settle: float, says: str
+    tmp_path: Path, python_args: list[str], settle: float, says: str
 ) -> None:
     """SIGTERM to ``pavlov`` alone (what ``kill PID`` or ``pkill`` sends) as soon as its
     first worker shows (while the capture grid is still being written to it), or once they
@@ -222,7 +223,7 @@ def test_sigterm_stops_the_workers_and_says_so(
     its workers. Before, it died at once and left the workers waiting for good; and a
     SIGTERM during the start left a worker's traceback (``pickle data was truncated``). The
     experiment module run as a script does the same (before: it died at once)."""
-    process = _start_teach(["-m", module], tmp_path / "out")
+    process = _start_teach(python_args, tmp_path / "out")
     try:
         _wait_for_workers(process, settle)
         os.kill(process.pid, signal.SIGTERM)  # the parent only: the workers get nothing

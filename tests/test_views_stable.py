@@ -36,11 +36,13 @@ out = []
 for s, v in json.loads(sys.argv[1]):
     d = pose_difference(extract_features(cap.panoramas[v]), extract_features(cap.panoramas[s]))
     out.append([d.feasible, d.inliers, repr(d.rotation), repr(d.direction), repr(d.distance)])
-out.append(hashlib.sha256(cap.panoramas.tobytes()).hexdigest())  # the renderer's too
 r = np.random.default_rng(0)  # a product that shows which kernel ran
 a, b = r.standard_normal((64, 300)), r.standard_normal((300, 64))
-print(json.dumps(out))
-print(json.dumps((a.astype(np.float32) @ b.astype(np.float32)).sum(dtype=np.float64).hex()))
+print(json.dumps({
+    "estimates": out,
+    "panoramas": hashlib.sha256(cap.panoramas.tobytes()).hexdigest(),  # the renderer's too
+    "product": (a.astype(np.float32) @ b.astype(np.float32)).sum(dtype=np.float64).hex(),
+}))
 """
 
 
@@ -73,20 +75,18 @@ def _blas_kernels() -> list[str]:
     return kernels
 
 
-def _run(
-    env: dict[str, str], pairs: list[tuple[int, int]], grid_seed: object = 0
-) -> tuple[list, str]:
-    """(the pairs' estimates on ``capture_grid(default_rng(grid_seed))`` and the hash of its
-    panoramas, a float32 product's sum that tells the BLAS kernel apart)."""
+def _run(env: dict[str, str], pairs: list[tuple[int, int]], grid_seed: object = 0) -> dict:
+    """``estimates``: the pairs' estimates on ``capture_grid(default_rng(grid_seed))``;
+    ``panoramas``: the hash of its panoramas; ``product``: a float32 product's sum that tells
+    the BLAS kernel apart."""
     command = [sys.executable, "-c", _SCRIPT, json.dumps(pairs), json.dumps(grid_seed)]
     done = subprocess.run(command, env=env, capture_output=True, text=True, check=True,
                           timeout=300)  # fmt: skip
-    lines = done.stdout.strip().splitlines()
-    return json.loads(lines[-2]), json.loads(lines[-1])
+    return json.loads(done.stdout.strip().splitlines()[-1])
 
 
 def _estimates(env: dict[str, str]) -> list:
-    return _run(env, PAIRS)[0][:-1]
+    return _run(env, PAIRS)["estimates"]
 
 
 @pytest.mark.skipif(not _cpu_loops(), reason="the CPU has neither AVX-512 nor AVX2 loops")
@@ -103,13 +103,14 @@ def test_estimates_are_the_same_without_numpys_avx512_or_avx2_loops() -> None:
 def test_estimates_are_the_same_with_any_blas_kernel() -> None:
     env = {**os.environ, "OMP_NUM_THREADS": "1"}
     env.pop("OPENBLAS_CORETYPE", None)
-    own, own_product = _run(env, BLAS_PAIRS, [0, 0])
-    assert sum(e[0] for e in own[:-1]) >= 3
-    products = {own_product}
+    own = _run(env, BLAS_PAIRS, [0, 0])
+    assert sum(e[0] for e in own["estimates"]) >= 3
+    products = {own["product"]}
     for kernel in _blas_kernels():
-        estimates, product = _run({**env, "OPENBLAS_CORETYPE": kernel}, BLAS_PAIRS, [0, 0])
-        assert estimates == own, kernel
-        products.add(product)
+        other = _run({**env, "OPENBLAS_CORETYPE": kernel}, BLAS_PAIRS, [0, 0])
+        same = (other["estimates"], other["panoramas"]) == (own["estimates"], own["panoramas"])
+        assert same, kernel
+        products.add(other["product"])
     assert len(products) > 1  # another kernel did run: its float32 product differs
 
 
