@@ -35,6 +35,10 @@ CHROMIUM_ARGS = [
 ]
 DOCS_SCREENSHOT = Path(__file__).resolve().parent.parent / "docs" / "screenshot.png"
 SCENE_TIMEOUT_MS = 90_000  # SwiftShader draws about one frame a second here
+UI_TIMEOUT_MS = 60_000
+"""The longest wait for the page to answer an action (a label chosen, a button's message, a
+count of rows): a second or two normally. A bound, not an expectation: a run on a machine
+slowed 2.5 times (session 16) failed once with the 10-30 s waits these replaced."""
 SCENE_FPS = 2.0
 """The scene's frames a second in the browser tests (``Settings.scene_fps``; the simulation
 keeps its default 10 Hz). At 10 frames a second the scene updates keep headless Chromium's
@@ -135,22 +139,24 @@ def test_label_the_live_grid_in_the_browser(app_url: str, tmp_path: Path) -> Non
     with chromium_page(tmp_path, (1440, 900) if update else (960, 600)) as page:
         scene, viser_frame = open_scene(page, app_url, "Capture")
         capture = scene.get_by_role("button", name="Capture")
-        expect(page.locator("#health")).to_have_text("live", timeout=10_000)
-        expect(page.locator("#f-front")).not_to_have_text("–", timeout=10_000)
+        expect(page.locator("#health")).to_have_text("live", timeout=UI_TIMEOUT_MS)
+        expect(page.locator("#f-front")).not_to_have_text("–", timeout=UI_TIMEOUT_MS)
 
         capture.click()
-        expect(scene.get_by_text("Captured", exact=False).first).to_be_visible(timeout=30_000)
+        expect(scene.get_by_text("Captured", exact=False).first).to_be_visible(
+            timeout=UI_TIMEOUT_MS
+        )
         for direction, feature in chosen.items():
             _choose(scene, direction.capitalize(), feature)
         save = scene.get_by_role("button", name="Save")
-        expect(save).to_be_enabled(timeout=30_000)
+        expect(save).to_be_enabled(timeout=UI_TIMEOUT_MS)
         save.click()
-        expect(scene.get_by_text("Saved grid #", exact=False)).to_be_visible(timeout=30_000)
+        expect(scene.get_by_text("Saved grid #", exact=False)).to_be_visible(timeout=UI_TIMEOUT_MS)
 
         # For the picture: let the robot wander a while, with its trails and cones (the
         # documentation's picture 60 steps; a test run's 16).
         scene.get_by_text("Wander", exact=True).click()
-        expect(page.locator("#mode")).to_have_text("wander", timeout=30_000)
+        expect(page.locator("#mode")).to_have_text("wander", timeout=UI_TIMEOUT_MS)
         start = int(page.locator("#step").inner_text())
         page.wait_for_function(
             "(n) => Number(document.getElementById('step').textContent) >= n",
@@ -175,7 +181,7 @@ def _dismiss_software_rendering_notice(scene) -> None:
     notice = scene.locator(".mantine-Notification-root", has_text="Software WebGL")
     if notice.count():
         notice.first.locator("button").first.click()
-        notice.first.wait_for(state="detached", timeout=10_000)
+        notice.first.wait_for(state="detached", timeout=UI_TIMEOUT_MS)
 
 
 def _choose(scene, label: str, option: str) -> None:
@@ -185,5 +191,5 @@ def _choose(scene, label: str, option: str) -> None:
         dropdown = scene.get_by_label(label, exact=True)
     dropdown.click()
     scene.get_by_role("option", name=option, exact=True).click()
-    expect_value = dropdown.input_value(timeout=10_000)
+    expect_value = dropdown.input_value(timeout=UI_TIMEOUT_MS)
     assert expect_value == option, f"{label}: chose {option!r}, the dropdown shows {expect_value!r}"

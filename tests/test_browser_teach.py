@@ -22,6 +22,7 @@ import pytest
 from server.inprocess import free_port, serve_in_thread
 from tests.test_browser import (
     SCENE_FPS,
+    UI_TIMEOUT_MS,
     _dismiss_software_rendering_notice,
     _require_chromium,
     _wait_for_scene,
@@ -73,12 +74,16 @@ def test_reward_in_the_browser_changes_the_value(running_app, tmp_path: Path) ->
         panel = app.state.scene.wait_teach()
         _wait_until(lambda: str(panel.new_task.value) == TASK)
         create.click()
-        expect(scene.get_by_text(f"Created task {TASK}", exact=False)).to_be_visible(timeout=30_000)
+        expect(scene.get_by_text(f"Created task {TASK}", exact=False)).to_be_visible(
+            timeout=UI_TIMEOUT_MS
+        )
         before = _value_of_view_0(url)
         assert abs(before) <= 1e-7
 
         scene.get_by_role("button", name="Reward").click()
-        expect(scene.get_by_text("view(s) updated", exact=False)).to_be_visible(timeout=30_000)
+        expect(scene.get_by_text("view(s) updated", exact=False)).to_be_visible(
+            timeout=UI_TIMEOUT_MS
+        )
         if update:  # closer to the map's middle, where the squares can be seen
             _dismiss_software_rendering_notice(scene)
             box = page.locator("#viser").bounding_box()
@@ -135,16 +140,16 @@ def test_the_teaching_dashboard_teaches_with_keys_and_refuses_a_bad_size(
         expect(squares).to_have_count(len(teaching.views().ids))
 
         page.locator("body").press("r")  # the reward key
-        expect(page.locator("#events tr")).to_have_count(1, timeout=30_000)
+        expect(page.locator("#events tr")).to_have_count(1, timeout=UI_TIMEOUT_MS)
         expect(page.locator("#message")).to_contain_text("Rewarded Lab by 1")
         after = _value_of_view_0(url, "Lab")
         assert after == pytest.approx(0.1 * before + 0.9 * 1.0, abs=1e-6)
         square = page.locator(f'#plan-views rect[data-view="{view_0}"]')
-        expect(square).to_have_attribute("data-value", re.compile(r"^0\.9"), timeout=10_000)
+        expect(square).to_have_attribute("data-value", re.compile(r"^0\.9"), timeout=UI_TIMEOUT_MS)
         red, green, _ = map(int, re.findall(r"\d+", square.get_attribute("fill")))
         assert green > red  # drawn green: the task values it
         goal = page.locator("#goals figure").first
-        expect(goal).to_contain_text("value 0.9", timeout=10_000)
+        expect(goal).to_contain_text("value 0.9", timeout=UI_TIMEOUT_MS)
         width = goal.locator("img").evaluate("(img) => img.decode().then(() => img.naturalWidth)")
         assert width == 720  # the stored panorama itself
 
@@ -160,7 +165,7 @@ def test_the_teaching_dashboard_teaches_with_keys_and_refuses_a_bad_size(
         assert _value_of_view_0(url, "Lab") == after
 
         page.click("#undo")
-        expect(page.locator("#events tr")).to_have_count(2, timeout=30_000)
+        expect(page.locator("#events tr")).to_have_count(2, timeout=UI_TIMEOUT_MS)
         expect(page.locator("#events tr").first).to_contain_text("undo #")
         expect(page.locator("#signals-hint")).to_have_text("2 in all, newest first")
 
@@ -174,12 +179,12 @@ def test_the_teaching_dashboard_teaches_with_keys_and_refuses_a_bad_size(
             "Started Lab (explore 0.5): the robot is in teach mode"
         )
         expect(page.locator("#running")).to_have_text("the robot is learning Lab (explore 0.50)")
-        expect(page.locator("#plan-views rect.target")).to_have_count(1, timeout=30_000)
+        expect(page.locator("#plan-views rect.target")).to_have_count(1, timeout=UI_TIMEOUT_MS)
         page.click("#stop")  # queued behind the next step, which may wait for a late scan
         expect(page.locator("#message")).to_contain_text(
-            "Stopped Lab: the robot is in manual mode", timeout=30_000
+            "Stopped Lab: the robot is in manual mode", timeout=UI_TIMEOUT_MS
         )
-        expect(page.locator("#plan-views rect.target")).to_have_count(0, timeout=10_000)
+        expect(page.locator("#plan-views rect.target")).to_have_count(0, timeout=UI_TIMEOUT_MS)
         expect(page.locator("#plan-views rect.feasible")).to_have_count(0)
 
         page.click("#delete")  # a taught task stays: its signals are an append-only log
@@ -187,15 +192,17 @@ def test_the_teaching_dashboard_teaches_with_keys_and_refuses_a_bad_size(
         page.fill("#new-task", "Lba")  # a typo, deleted before it is taught
         page.click("#create")
         expect(page.locator("#task")).to_have_value("Lba")
-        expect(page.locator("#events tr")).to_have_count(0, timeout=10_000)
+        expect(page.locator("#events tr")).to_have_count(0, timeout=UI_TIMEOUT_MS)
         page.click("#delete")
         expect(page.locator("#message")).to_have_text("Deleted task Lba.")
         expect(page.locator("#task option")).to_have_text(["Lab"])
         if update:
             page.fill("#size", "2")
             page.locator("body").press("r")
-            expect(page.locator("#events tr")).to_have_count(3, timeout=30_000)
-            expect(square).to_have_attribute("data-value", re.compile(r"^1\.8"), timeout=10_000)
+            expect(page.locator("#events tr")).to_have_count(3, timeout=UI_TIMEOUT_MS)
+            expect(square).to_have_attribute(
+                "data-value", re.compile(r"^1\.8"), timeout=UI_TIMEOUT_MS
+            )
             page.screenshot(path=str(DOCS_DASHBOARD))
             return
 
@@ -203,7 +210,7 @@ def test_the_teaching_dashboard_teaches_with_keys_and_refuses_a_bad_size(
         page.click("#rename")
         expect(page.locator("#message")).to_contain_text("Renamed Lab to The Lab")
         expect(page.locator("#task option")).to_have_text(["The Lab"])
-        expect(page.locator("#events tr")).to_have_count(2, timeout=10_000)
+        expect(page.locator("#events tr")).to_have_count(2, timeout=UI_TIMEOUT_MS)
     assert [t["name"] for t in httpx.get(f"{url}/api/tasks").json()] == ["The Lab"]
     assert [e["kind"] for e in _events(url, "The Lab")] == ["reward", "undo"]
     assert _value_of_view_0(url, "The Lab") == pytest.approx(before, abs=1e-9)

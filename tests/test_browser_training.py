@@ -21,7 +21,7 @@ from core.labels import DIRECTIONS, FEATURES
 from server.inprocess import free_port, serve_in_thread
 from storage.db import transaction
 from storage.repositories import add_grid_example
-from tests.test_browser import _require_chromium, chromium_page
+from tests.test_browser import UI_TIMEOUT_MS, _require_chromium, chromium_page
 from tests.test_jobs_api import oracle_grids
 
 pytestmark = [pytest.mark.browser, pytest.mark.slow]
@@ -62,7 +62,7 @@ def test_the_training_dashboard_runs_shows_and_promotes_a_detector(
     update = os.environ.get("PAVLOV_UPDATE_SCREENSHOT") == "1"
     with chromium_page(tmp_path, (1440, 900) if update else (960, 600)) as page:
         page.goto(f"{url}/training")
-        expect(page.locator("body")).to_have_attribute("data-ready", "true", timeout=30_000)
+        expect(page.locator("body")).to_have_attribute("data-ready", "true", timeout=UI_TIMEOUT_MS)
         expect(page.locator("#runs tr[data-run]")).to_have_count(0)
         expect(page.locator("#runs td.empty")).to_contain_text("No run yet")
         expect(page.locator("#trainable")).to_have_text(
@@ -98,7 +98,7 @@ def test_the_training_dashboard_runs_shows_and_promotes_a_detector(
         model = httpx.get(f"{url}/api/models").json()["items"][0]
         assert model["run_id"] == 1 and not model["live"]
         shown = f"Model #{model['id']}: validation accuracy {100 * model['val_accuracy']:.1f}%"
-        expect(page.locator("#model h3")).to_have_text(shown, timeout=10_000)
+        expect(page.locator("#model h3")).to_have_text(shown, timeout=UI_TIMEOUT_MS)
         cells = page.locator("#model table.confusion td").all_inner_texts()
         assert [int(c) for c in cells] == [v for row in model["confusion"] for v in row]
 
@@ -106,7 +106,7 @@ def test_the_training_dashboard_runs_shows_and_promotes_a_detector(
         expect(page.locator("#message")).to_contain_text(
             f"Model #{model['id']} is now the live features detector"
         )
-        expect(row).to_contain_text(re.compile(rf"#{model['id']} \(live\)"), timeout=10_000)
+        expect(row).to_contain_text(re.compile(rf"#{model['id']} \(live\)"), timeout=UI_TIMEOUT_MS)
         expect(page.locator("#promote")).to_be_disabled()
         if update:
             page.screenshot(path=str(DOCS_SCREENSHOT))
@@ -122,14 +122,14 @@ def test_a_running_run_is_followed_and_cancelled(training_app, tmp_path: Path) -
     with chromium_page(tmp_path) as page:
         page.goto(f"{url}/training")
         row = page.locator(f'#runs tr[data-run="{run["id"]}"]')
-        expect(row).to_contain_text("running", timeout=30_000)
+        expect(row).to_contain_text("running", timeout=UI_TIMEOUT_MS)
         page.wait_for_function(  # the curves grow while it runs
             "() => Number(document.getElementById('accuracy').dataset.epochs ?? 0) >= 3",
-            timeout=30_000,
+            timeout=UI_TIMEOUT_MS,
         )
         expect(page.locator("#cancel")).to_be_enabled()
         page.click("#cancel")
         expect(page.locator("#message")).to_contain_text(f"Asked run #{run['id']} to stop.")
-        expect(row).to_contain_text("cancelled", timeout=30_000)
+        expect(row).to_contain_text("cancelled", timeout=UI_TIMEOUT_MS)
         expect(page.locator("#cancel")).to_be_disabled()
     assert httpx.get(f"{url}/api/jobs/{run['id']}").json()["status"] == "cancelled"

@@ -9,8 +9,10 @@ estimator reads back every estimate it needs that was computed before (so anothe
 it has not had before); then each task learned independently with
 epsilon-rejection and epsilon-greedy over ``--seeds`` learning seeds. Writes
 ``DIR/results.json``, ``DIR/report.md`` and the figures ``values_map.png`` (paper's Fig. 4),
-``values_3d.png`` (Fig. 5), ``goal_views.png`` (Fig. 6) and ``success.png``. Progress goes
-to stderr.
+``values_3d.png`` (Fig. 5), ``goal_views.png`` (Fig. 6) and ``success.png``. With
+``--capture-seeds N`` all of it for each of N capture draws, each into
+``DIR/capture_seed_S/``, and their summary in ``DIR`` (:mod:`core.experiments.teach_draws`).
+Progress goes to stderr.
 """
 
 from __future__ import annotations
@@ -27,6 +29,7 @@ import numpy as np
 
 from core.experiments import args as arg_types
 from core.experiments.teach_areas import area_report, area_variants
+from core.experiments.teach_draws import write_summary
 from core.geometry import line_of_sight
 from core.views.cache import MemoryPoseDiffCache, PoseDiffCache
 from core.views.capture import (
@@ -341,21 +344,55 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         default=os.cpu_count() or 1,
         help="processes computing the stored views' pose differences (default: one per core)",
     )
+    ap.add_argument(
+        "--capture-seeds",
+        type=arg_types.positive_int,
+        default=1,
+        metavar="N",
+        help="capture draws: with N > 1, the whole experiment for each capture seed from "
+        "--seed to --seed + N - 1, each into DIR/capture_seed_S/, and their summary in "
+        "DIR (results.json, report.md, draws.png); the figures depend on the draw more "
+        "than on the learning seeds",
+    )
     args = ap.parse_args(argv)
     if args.db is not None and pose_cache is None:
         raise SystemExit("--db needs the pavlov command: pavlov experiment teach --db URL")
+    if args.seed + args.capture_seeds - 1 > arg_types.MAX_SEED:
+        ap.error(f"argument --capture-seeds: --seed + N - 1 must be at most {arg_types.MAX_SEED}")
     out = Path(args.out)
+    if args.capture_seeds == 1:
+        run_draw(args, args.seed, out, pose_cache, ap)
+        return 0
+    t0 = time.perf_counter()
+    draws = []
+    for seed in range(args.seed, args.seed + args.capture_seeds):
+        _log(f"capture seed {seed} ({seed - args.seed + 1} of {args.capture_seeds})")
+        draws.append(run_draw(args, seed, out / f"capture_seed_{seed}", pose_cache, ap))
+    write_summary(out, draws, time.perf_counter() - t0)
+    _log(f"{args.capture_seeds} capture draws done in {time.perf_counter() - t0:.1f} s -> {out}")
+    return 0
+
+
+def run_draw(
+    args: argparse.Namespace,
+    seed: int,
+    out: Path,
+    pose_cache: PoseCacheFactory | None,
+    ap: argparse.ArgumentParser,
+) -> dict[str, object]:
+    """The whole experiment for one capture seed, written into ``out``; returns its
+    ``results.json`` as a dict."""
     out.mkdir(parents=True, exist_ok=True)
     t0 = time.perf_counter()
-    world, capture = experiment_capture(args.map, args.seed)
-    key = cache_key(world, args.seed, capture)
+    world, capture = experiment_capture(args.map, seed)
+    key = cache_key(world, seed, capture)
     cache = pose_cache(args.db, world, key) if args.db is not None else _npz_cache(out, key)
     estimates = CachedEstimates(CaptureEstimates(capture), cache)
     try:
         views = experiment_layout(
             world,
             capture,
-            args.seed,
+            seed,
             doorway_views=args.doorway_views,
             n_views=args.views,
             estimate=estimates if args.ahead else None,
@@ -388,7 +425,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     areas = area_report(
         area_variants(image_world, ideal_world, sight),
         {t: destination_mask(vw, EmulatedTeacher(world, t)) for t in TASKS},
-        args.seed,
+        seed,
         memory=args.memory,
     )
     params = TDParams(epochs=10) if args.quick else TDParams()
@@ -396,7 +433,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     policies = ("rejection", "greedy") if args.policy == "both" else (args.policy,)
     results: dict[str, object] = {
         "map": world.name,
-        "seed": args.seed,
+        "seed": seed,
         "seeds": seeds,
         "move": args.move,
         "areas": args.areas,
@@ -424,7 +461,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
                 train_task(
                     vw,
                     teacher,
-                    np.random.default_rng([args.seed, 7, s]),
+                    np.random.default_rng([seed, 7, s]),
                     policy=pol,
                     params=params,
                     memory=args.memory,
@@ -451,12 +488,12 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
             if pol == policies[0]:
                 final_values[task] = runs[0].values.copy()
             _log(f"{task} {pol}: success {succ[:, -1].mean():.3f}, epochs_to_90 {e90}")
-        untrained = init_values(1, len(views), np.random.default_rng([args.seed, 9]))[0]
+        untrained = init_values(1, len(views), np.random.default_rng([seed, 9]))[0]
         entry["untrained_success"] = greedy_success(
             vw,
             untrained,
             destination_mask(vw, teacher),
-            np.random.default_rng([args.seed, 10]),
+            np.random.default_rng([seed, 10]),
             memory=args.memory,
         )
         allowed = areas["ideal" if args.areas == "oracle" else "images"]["tasks"][task]
@@ -524,7 +561,7 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     ]
     (out / "report.md").write_text("\n".join(lines) + "\n")
     _log(f"done in {time.perf_counter() - t0:.1f} s -> {out}")
-    return 0
+    return results
 
 
 if __name__ == "__main__":
