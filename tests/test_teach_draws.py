@@ -35,6 +35,7 @@ def _draw(seed: int, per_seed: dict[str, list[float]], planner: float) -> dict:
                         "success_rate": sum(s) / len(s),
                         "success_rate_per_seed": s,
                         "epochs_to_90_mean_curve": 10 + seed,
+                        "epochs_to_90_per_seed": [seed, None],
                         "teacher_signals": 100 * (seed + 1),
                     }
                     for pol, s in per_seed.items()
@@ -62,6 +63,8 @@ def test_the_summary_pools_the_draws_by_hand() -> None:
     assert (rej["runs_at_target"], rej["runs"]) == (1, 6)  # 1.0 only; 0.9 falls short
     assert (gre["runs_at_target"], gre["runs"]) == (2, 6)  # 0.96 and 0.95: 0.95 counts
     assert rej["epochs_to_90_per_draw"] == [13, 14, 15]
+    assert rej["first_epoch_at_90_mean"] == pytest.approx((3 + 4 + 5 + 3 * 51) / 6)
+    assert rej["runs_never_at_90"] == 3
     assert rej["teacher_signals"] == pytest.approx(500.0)
     assert a["success_rate"] == rej["success_rate"]  # the first policy, as in one draw
     assert a["planner_success_per_draw"] == [1.0, 0.8, 0.6]

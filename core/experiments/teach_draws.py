@@ -48,7 +48,9 @@ def summarise_draws(draws: Sequence[dict]) -> dict[str, object]:
         ``untrained_success_per_draw``, and per policy ``success_rate``,
         ``success_rate_stderr`` (over the draws' means), ``success_rate_per_draw``,
         ``runs_at_target`` of ``runs``, ``epochs_to_90_per_draw`` (each draw's mean
-        curve), ``teacher_signals`` (mean); plus per draw the feasible views per pose, the
+        curve), ``first_epoch_at_90_mean`` (each run's first epoch at 90%, epochs + 1 for
+        the ``runs_never_at_90``: the paper's claim, run by run), ``teacher_signals``
+        (mean); plus per draw the feasible views per pose, the
         poses with none and the false-feasibility rate.
 
     Raises:
@@ -72,6 +74,9 @@ def summarise_draws(draws: Sequence[dict]) -> dict[str, object]:
             means = [r["success_rate"] for r in per_draw]
             runs = [s for r in per_draw for s in r["success_rate_per_seed"]]
             mean, stderr = _mean_and_stderr(means)
+            never = first["params"]["epochs"] + 1
+            first_90 = [never if e is None else e
+                        for r in per_draw for e in r["epochs_to_90_per_seed"]]  # fmt: skip
             policies[pol] = {
                 "success_rate": mean,
                 "success_rate_stderr": stderr,
@@ -79,6 +84,8 @@ def summarise_draws(draws: Sequence[dict]) -> dict[str, object]:
                 "runs_at_target": sum(s >= TARGET for s in runs),
                 "runs": len(runs),
                 "epochs_to_90_per_draw": [r["epochs_to_90_mean_curve"] for r in per_draw],
+                "first_epoch_at_90_mean": float(np.mean(first_90)),
+                "runs_never_at_90": sum(e == never for e in first_90),
                 "teacher_signals": float(np.mean([r["teacher_signals"] for r in per_draw])),
             }
         planner = [d["tasks"][task]["planner_success"] for d in draws]
@@ -92,6 +99,7 @@ def summarise_draws(draws: Sequence[dict]) -> dict[str, object]:
     return {
         "capture_seeds": [d["seed"] for d in draws],
         "seeds": first["seeds"],
+        "epochs": first["params"]["epochs"],
         "target": TARGET,
         "draws": [
             {
@@ -140,15 +148,18 @@ def _report(summary: dict, seconds: float) -> str:
             + cells
         )
     names = " / ".join(next(iter(summary["tasks"].values()))["policies"])
-    mean_cells = at_target = ""
+    epochs = summary["epochs"]
+    mean_cells = at_target = first_90 = ""
     for entry in summary["tasks"].values():
         pols = entry["policies"].values()
         means = [f"{p['success_rate']:.3f} ± {p['success_rate_stderr'] or 0:.3f}" for p in pols]
         mean_cells += f" {' / '.join(means)}, planner {entry['planner_success']:.3f} |"
         at_target += " " + " / ".join(f"{p['runs_at_target']} of {p['runs']}" for p in pols) + " |"
+        first_90 += " " + " / ".join(f"{p['first_epoch_at_90_mean']:.1f}" for p in pols) + " |"
     lines += [
         f"| mean ± standard error ({names}) | | |" + mean_cells,
         f"| runs at {summary['target']:.2f} or more | | |" + at_target,
+        f"| first epoch at 90%, mean over the runs ({epochs + 1} if never) | | |" + first_90,
         "",
     ]
     return "\n".join(lines)
