@@ -73,8 +73,13 @@ def main() -> None:
     if args.json:
         print(json.dumps(figures))
         return
-    aims = {"sonar_scan_us": 100, "grid_update_us": 40, "sensor_step_us": 200,
-            "camera_us": 2000, "panorama_us": 5000}
+    aims = {
+        "sonar_scan_us": 100,
+        "grid_update_us": 40,
+        "sensor_step_us": 200,
+        "camera_us": 2000,
+        "panorama_us": 5000,
+    }
     print(f"{'figure':<16}{'median':>10}{'aim':>10}")
     for key, value in figures.items():
         print(f"{key:<16}{value:>10.1f}{aims[key]:>10}")

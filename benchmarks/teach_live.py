@@ -206,23 +206,37 @@ def run(rooms: list[str], starts: int, decisions: int, teach_epochs: int,
 
 
 def main() -> None:
-    ap = argparse.ArgumentParser(description=__doc__,
-                                 formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = argparse.ArgumentParser(
+        description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter
+    )
     ap.add_argument("--json", action="store_true")
     ap.add_argument("--rooms", default="A,B,Lab", help="comma-separated destination rooms")
     ap.add_argument("--starts", type=int, default=8, help="trials per room and values")
     ap.add_argument("--decisions", type=int, default=150, help="decisions allowed per trial")
-    ap.add_argument("--teach-epochs", type=int, default=0,
-                    help="epochs of the emulated teacher before the taught trials (0: none)")
+    ap.add_argument(
+        "--teach-epochs",
+        type=int,
+        default=0,
+        help="epochs of the emulated teacher before the taught trials (0: none)",
+    )
     ap.add_argument("--epoch-decisions", type=int, default=100)
     ap.add_argument("--seed", type=int, default=0)
-    ap.add_argument("--slide-steps", type=int, default=HomingConfig.slide_steps,
-                    help="steps along an obstacle after a bump (0: only back off, as before)")
-    ap.add_argument("--track-min-inliers", type=int, default=TeachConfig.track_min_inliers,
-                    help="inliers that keep the target feasible (0: no hysteresis, as before)")
+    ap.add_argument(
+        "--slide-steps",
+        type=int,
+        default=HomingConfig.slide_steps,
+        help="steps along an obstacle after a bump (0: only back off, as before)",
+    )
+    ap.add_argument(
+        "--track-min-inliers",
+        type=int,
+        default=TeachConfig.track_min_inliers,
+        help="inliers that keep the target feasible (0: no hysteresis, as before)",
+    )
     args = ap.parse_args()
-    config = TeachConfig(homing=HomingConfig(slide_steps=args.slide_steps),
-                         track_min_inliers=args.track_min_inliers)
+    config = TeachConfig(
+        homing=HomingConfig(slide_steps=args.slide_steps), track_min_inliers=args.track_min_inliers
+    )
     with contextlib.redirect_stdout(sys.stderr):  # keep stdout for the figures
         res = run(args.rooms.split(","), args.starts, args.decisions, args.teach_epochs,
                   args.epoch_decisions, args.seed, config)  # fmt: skip

@@ -528,9 +528,7 @@ class TeachingService:
 
     # ------------------------------------------------------------------ driving
 
-    def start(
-        self, name: str, seed: int | None = None, epsilon: float | None = None
-    ) -> Future:
+    def start(self, name: str, seed: int | None = None, epsilon: float | None = None) -> Future:
         """Let a new controller drive the live robot for task ``name`` (queued), exploring
         with ``epsilon`` at first (0..1; None: the config's, the paper's 0.99; 0 follows
         the learned values alone: what the robot has learned). Its draws come from

@@ -47,8 +47,7 @@ def checked_url(url: str) -> URL:
         sa_url = make_url(url)
     except ArgumentError:
         raise ValueError(
-            "not a database URL (dialect[+driver]://user:password@host/database, "
-            "or sqlite:///PATH)"
+            "not a database URL (dialect[+driver]://user:password@host/database, or sqlite:///PATH)"
         ) from None
     try:
         sa_url.get_dialect()

@@ -38,8 +38,13 @@ def _room_world(partition: bool = False, can_xy: tuple[float, float] = (8.0, 3.0
         "walls": walls,
         "rooms": [{"name": "box", "polygon": [[0, 0], [10, 0], [10, 6], [0, 6]]}],
         "trash_cans": [
-            {"id": "can", "colour": "yellow", "radius": 0.2, "height": 0.7,
-             "positions": {"here": list(can_xy)}},
+            {
+                "id": "can",
+                "colour": "yellow",
+                "radius": 0.2,
+                "height": 0.7,
+                "positions": {"here": list(can_xy)},
+            },
         ],
         "starts": {"west": {"x": 2.0, "y": 3.0, "theta": 0.0}},
     }
@@ -158,8 +163,11 @@ def test_panorama_heading_column_matches_camera_centre(office):
         assert np.median(np.abs(camera_grey - panorama[:, 0])) <= 2.0
         # A quarter turn later the camera looks where the panorama's column 180 does.
         turned = render_camera(
-            office, (pose.x, pose.y, pose.theta + np.pi / 2), Lighting.neutral(),
-            width=120, height=120,
+            office,
+            (pose.x, pose.y, pose.theta + np.pi / 2),
+            Lighting.neutral(),
+            width=120,
+            height=120,
         )
         turned_grey = (turned[:, 59:61].astype(float) @ LUMA).mean(axis=1)
         assert np.median(np.abs(turned_grey - panorama[:, 180])) <= 2.0

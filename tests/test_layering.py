@@ -24,8 +24,16 @@ def imported_modules(path: Path) -> set[str]:
 
 
 FORBIDDEN = {
-    "core": {"fastapi", "starlette", "uvicorn", "viser", "sqlalchemy", "alembic", "server",
-             "storage"},
+    "core": {
+        "fastapi",
+        "starlette",
+        "uvicorn",
+        "viser",
+        "sqlalchemy",
+        "alembic",
+        "server",
+        "storage",
+    },
     "storage": {"fastapi", "starlette", "uvicorn", "viser", "server"},
 }
 

@@ -244,8 +244,10 @@ def cache_key(world: World, seed: int, capture: CaptureSet) -> str:
     """The name of a capture set's estimates, which are keyed by pairs of capture poses
     ``(current pose, pose of the stored view)``: the seed, a digest of the map and the capture
     poses (:func:`~core.views.capture.capture_digest`) and the estimator's version."""
-    return (f"teach seed={seed} captures={len(capture)} "
-            f"poses={capture_digest(world, capture)[:16]} estimator={ESTIMATOR_VERSION}")
+    return (
+        f"teach seed={seed} captures={len(capture)} "
+        f"poses={capture_digest(world, capture)[:16]} estimator={ESTIMATOR_VERSION}"
+    )
 
 
 def _npz_cache(out: Path, key: str) -> MemoryPoseDiffCache:

@@ -190,8 +190,9 @@ def taught_success(world: World, view_world: ViewWorld, seeds: int = TAUGHT_SEED
     experiment)."""
     return {
         t: [
-            train_task(view_world, EmulatedTeacher(world, t), np.random.default_rng([seed, 7, k]))
-            .success[-1]
+            train_task(
+                view_world, EmulatedTeacher(world, t), np.random.default_rng([seed, 7, k])
+            ).success[-1]
             for k in range(seeds)
         ]
         for t in TASKS
@@ -259,9 +260,7 @@ def summarise(world: World, capture: CaptureSet, table: dict[str, np.ndarray],
     door = (rooms[:, None] != rooms[None, :]) & sight & (dist <= 8.0)
     at_view = (table["at_view"] == 1) | np.eye(n, dtype=bool)
     perfect = (sight & (used | feat_right | col_right)) | np.eye(n, dtype=bool)
-    perfect_world = view_world_from_masks(
-        capture, views, perfect[:, views], (dist < 0.5)[:, views]
-    )
+    perfect_world = view_world_from_masks(capture, views, perfect[:, views], (dist < 0.5)[:, views])
     one_room = (rooms[:, None] == rooms[None, :]) & sight & (dist <= 8.0)
     bounds = _bounds(
         world,
@@ -277,9 +276,7 @@ def summarise(world: World, capture: CaptureSet, table: dict[str, np.ndarray],
         "feasible_pairs": int(used.sum()),
         "recall_in_line_of_sight": recall,
         "feasible_without_line_of_sight": float((used & ~sight).sum() / max(used.sum(), 1)),
-        "feasible_more_than_45_deg_off": float(
-            (moving & wrong_way).sum() / max(moving.sum(), 1)
-        ),
+        "feasible_more_than_45_deg_off": float((moving & wrong_way).sum() / max(moving.sum(), 1)),
         "door_links": {
             "pairs": int(door.sum()),
             "feasible": int((door & used).sum()),
@@ -288,7 +285,9 @@ def summarise(world: World, capture: CaptureSet, table: dict[str, np.ndarray],
             "right_either": int((door & (feat_right | col_right)).sum()),
             "columns_geometric_median_when_right": float(
                 np.median(table["col_geometric"][door & col_right])
-            ) if (door & col_right).any() else None,
+            )
+            if (door & col_right).any()
+            else None,
         },
         "rotation": {
             "door_links": _rotation_figures(right, door),

@@ -209,7 +209,13 @@ def render_panorama(
     directions = np.stack([np.cos(angles), np.sin(angles)], axis=1)
     focal = 0.5 * height / np.tan(np.radians(vfov_deg) / 2.0)
     frame = _render(
-        world, np.array([x, y]), directions, np.ones(width), focal, height, camera_height,
+        world,
+        np.array([x, y]),
+        directions,
+        np.ones(width),
+        focal,
+        height,
+        camera_height,
         lighting,
     )
     region = np.rint(_luma(frame.region_rgb)).astype(np.uint8)
@@ -284,8 +290,9 @@ def _render(
         The image's tables and indices (see :class:`_Frame`).
     """
     n_cols = directions.shape[0]
-    columns, edges = _columns(world, origin, directions, depth_factor, focal, camera_height,
-                              lighting)
+    columns, edges = _columns(
+        world, origin, directions, depth_factor, focal, camera_height, lighting
+    )
     # Row r (centre offset v = r + 0.5 - H/2) lies below edge e iff r >= floor(e + H/2 - 0.5) + 1.
     first_row = np.floor(edges + (0.5 * height - 0.5)) + 1.0
     first_row = np.clip(first_row, 0, height).astype(np.int16)

@@ -303,8 +303,6 @@ def _profiles(panorama: np.ndarray) -> np.ndarray:
     return prof
 
 
-
-
 def extract_features(panorama: np.ndarray) -> PanoramaFeatures:
     """Profiles and ORB features of a (120, 720) uint8 panorama (~3 ms)."""
     panorama = np.ascontiguousarray(panorama, dtype=np.uint8)
@@ -325,8 +323,18 @@ def extract_features(panorama: np.ndarray) -> PanoramaFeatures:
     rho = column_ranges(panorama)
     pts = outline_points(rho)
     return PanoramaFeatures(
-        prof.astype(np.float32), fft, cols, rows, desc, bits, popcount, rho, pts,
-        _detail_fft(panorama), {"r": right}, column_features(panorama, rho),
+        prof.astype(np.float32),
+        fft,
+        cols,
+        rows,
+        desc,
+        bits,
+        popcount,
+        rho,
+        pts,
+        _detail_fft(panorama),
+        {"r": right},
+        column_features(panorama, rho),
     )
 
 
@@ -380,8 +388,6 @@ def _rotation_from_correlation(corr: np.ndarray) -> tuple[float, float]:
     shift = m + float(min(max(frac, -0.5), 0.5))
     rotation = (shift * COLUMN_RAD + np.pi) % (2.0 * np.pi) - np.pi
     return float(rotation), float(mid)
-
-
 
 
 def match_features(a: PanoramaFeatures, b: PanoramaFeatures) -> tuple[np.ndarray, np.ndarray]:
@@ -775,9 +781,7 @@ def _with_geometry(view: PanoramaFeatures, current: PanoramaFeatures, est: PoseD
     dist, geo, conflict = distance_along(view, current, est.rotation, est.direction)
     ok = not GEOMETRY_GATE or (geo >= MIN_GEOMETRY and conflict <= MAX_CONFLICT)
     at = bool(
-        ok
-        and dist < AT_VIEW_DISTANCE
-        and view_similarity(view, current) >= AT_VIEW_SIMILARITY
+        ok and dist < AT_VIEW_DISTANCE and view_similarity(view, current) >= AT_VIEW_SIMILARITY
     )
     return replace(
         est,
