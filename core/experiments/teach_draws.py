@@ -188,11 +188,11 @@ def _plot(path: Path, summary: dict) -> None:
                        marker="x" if pol == "planner" else "o", s=18, zorder=3)  # fmt: skip
     ax.axhline(summary["target"], color="k", ls=":", lw=1)
     ax.set_xticks(np.arange(len(tasks)), tasks)
-    ax.set_ylim(0, 1.02)
+    ax.set_ylim(0, 1.12)
     ax.set_ylabel("success rate")
     seeds = summary["capture_seeds"]
     ax.set_title(f"Success per capture draw (seeds {seeds[0]}-{seeds[-1]}); bars: the mean")
-    ax.legend(fontsize=8, loc="lower right")
+    ax.legend(fontsize=8, loc="upper center", ncol=len(pols) + 1)
     fig.tight_layout()
     fig.savefig(path, dpi=110)
     plt.close(fig)
