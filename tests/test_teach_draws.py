@@ -83,6 +83,10 @@ def test_draws_that_were_run_differently_do_not_pool() -> None:
     other = _draw(1, {"rejection": [0.5, 1.0], "greedy": [0.5, 1.0]}, 1.0)
     with pytest.raises(ValueError, match="capture seed 1 was run with other tasks, policies"):
         summarise_draws([one, other])
+    longer = _draw(2, {"rejection": [0.5, 1.0]}, 1.0)
+    longer["params"] = {"epochs": 100}
+    with pytest.raises(ValueError, match="capture seed 2 .* learning seeds or parameters"):
+        summarise_draws([one, longer])
     with pytest.raises(ValueError, match="no capture draws"):
         summarise_draws([])
 
@@ -94,7 +98,7 @@ def test_two_capture_draws_are_run_and_summarised(
     """Two draws of the paper-like floor with 10 views: each draw's folder holds what a run
     with that ``--seed`` alone writes, and the summary pools exactly those."""
     argv = ["experiment", "teach", "--map", str(PAPER_PLAN), "--views", "10", "--no-ahead",
-            "--quick", "--policy", "rejection", "--workers", "1"]  # fmt: skip
+            "--quick", "--steps", "50", "--policy", "rejection", "--workers", "1"]  # fmt: skip
     assert main([*argv, "--seed", "1", "--capture-seeds", "2", "--out", str(tmp_path)]) == 0
     assert "capture seed 2 (2 of 2)" in capsys.readouterr().err
     summary = json.loads((tmp_path / "results.json").read_text())
@@ -102,6 +106,10 @@ def test_two_capture_draws_are_run_and_summarised(
              for s in (1, 2)]  # fmt: skip
     assert [d["seed"] for d in draws] == summary["capture_seeds"] == [1, 2]
     assert draws[0]["posediff"] != draws[1]["posediff"]  # other headings, other estimates
+    assert all(d["params"]["steps"] == 50 and d["params"]["epochs"] == 10 for d in draws)
+    assert (
+        "learning: epochs=10, steps=50" in (tmp_path / "capture_seed_1" / "report.md").read_text()
+    )
     for task, entry in summary["tasks"].items():
         per_draw = [d["tasks"][task]["policies"]["rejection"]["success_rate"] for d in draws]
         assert entry["policies"]["rejection"]["success_rate_per_draw"] == per_draw

@@ -258,14 +258,8 @@ def _npz_cache(out: Path, key: str) -> MemoryPoseDiffCache:
     return MemoryPoseDiffCache()  # none yet, or built for other views or another estimator
 
 
-def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = None) -> int:
-    """Run the teaching experiment; returns the process exit code.
-
-    Args:
-        argv: the command line (see ``--help``).
-        pose_cache: ``pose_cache(db_url, world, key)`` -> a cache with ``flush()``, for
-            ``--db`` (the ``pavlov`` command passes the database's; ``core`` knows none).
-    """
+def parser() -> argparse.ArgumentParser:
+    """The command line of ``pavlov experiment teach``."""
     ap = argparse.ArgumentParser(prog="pavlov experiment teach", description=__doc__)
     ap.add_argument("--map", default=None, help="world JSON (default: the built-in office)")
     ap.add_argument(
@@ -338,6 +332,20 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         help="keep the pose-difference estimates in this database (table pose_estimates) "
         "instead of DIR/posediff_cache.npz",
     )
+    paper = TDParams()
+    learning = ap.add_argument_group("learning (the paper's parameters by default)")
+    for name, kind, what in (
+        ("alpha", arg_types.positive_fraction, "learning rate at the first epoch"),
+        ("gamma", arg_types.fraction, "discount"),
+        ("epsilon", arg_types.fraction, "exploration at the first epoch"),
+        ("decay", arg_types.positive_fraction, "alpha and epsilon are multiplied by this "
+                                               "after every epoch"),
+        ("epochs", arg_types.positive_int, "epochs (10 with --quick)"),
+        ("steps", arg_types.positive_int, "steps per epoch"),
+    ):  # fmt: skip
+        metavar = "N" if kind is arg_types.positive_int else "X"
+        learning.add_argument(f"--{name}", type=kind, default=None, metavar=metavar,
+                              help=f"{what} (default {getattr(paper, name):g})")  # fmt: skip
     ap.add_argument("--out", required=True)
     ap.add_argument("--quick", action="store_true", help="10 epochs, 2 seeds")
     ap.add_argument(
@@ -356,6 +364,18 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
         "DIR (results.json, report.md, draws.png); the figures depend on the draw more "
         "than on the learning seeds",
     )
+    return ap
+
+
+def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = None) -> int:
+    """Run the teaching experiment; returns the process exit code.
+
+    Args:
+        argv: the command line (see ``--help``).
+        pose_cache: ``pose_cache(db_url, world, key)`` -> a cache with ``flush()``, for
+            ``--db`` (the ``pavlov`` command passes the database's; ``core`` knows none).
+    """
+    ap = parser()
     args = ap.parse_args(argv)
     if args.db is not None and pose_cache is None:
         raise SystemExit("--db needs the pavlov command: pavlov experiment teach --db URL")
@@ -373,6 +393,24 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
     write_summary(out, draws, time.perf_counter() - t0)
     _log(f"{args.capture_seeds} capture draws done in {time.perf_counter() - t0:.1f} s -> {out}")
     return 0
+
+
+def learning_params(args: argparse.Namespace) -> TDParams:
+    """The paper's :class:`TDParams` with the options given (``--quick``: 10 epochs unless
+    ``--epochs`` says otherwise)."""
+    given = {k: getattr(args, k) for k in ("alpha", "gamma", "epsilon", "decay", "epochs",
+                                           "steps") if getattr(args, k) is not None}  # fmt: skip
+    if args.quick:
+        given.setdefault("epochs", 10)
+    return TDParams(**given)
+
+
+def _unlike_the_paper(params: TDParams) -> str:
+    """``", learning: epochs=100, decay=0.975"`` for the parameters that are not the
+    paper's; empty when all are."""
+    paper = TDParams()
+    changed = [f"{k}={v:g}" for k, v in params.__dict__.items() if v != getattr(paper, k)]
+    return f", learning: {', '.join(changed)}" if changed else ""
 
 
 def run_draw(
@@ -430,7 +468,7 @@ def run_draw(
         seed,
         memory=args.memory,
     )
-    params = TDParams(epochs=10) if args.quick else TDParams()
+    params = learning_params(args)
     seeds = 2 if args.quick else args.seeds
     policies = ("rejection", "greedy") if args.policy == "both" else (args.policy,)
     results: dict[str, object] = {
@@ -516,7 +554,8 @@ def run_draw(
         f"{seeds} seeds, move={args.move}, areas={args.areas}, "
         f"memory={'on' if args.memory else 'off'}, "
         f"end_at_goal={'on' if args.end_at_goal else 'off'}"
-        + (f" (line of sight within {args.oracle_radius:g} m)" if args.areas == "oracle" else ""),
+        + (f" (line of sight within {args.oracle_radius:g} m)" if args.areas == "oracle" else "")
+        + _unlike_the_paper(params),
         "",
         f"pose difference: {json.dumps(quality)}",
         f"feasible views per pose (mean): {results['feasible_per_pose_mean']:.2f}; "

@@ -54,7 +54,8 @@ def summarise_draws(draws: Sequence[dict]) -> dict[str, object]:
         poses with none and the false-feasibility rate.
 
     Raises:
-        ValueError: no draws, or draws that differ in tasks, policies or learning seeds.
+        ValueError: no draws, or draws that differ in tasks, policies, learning seeds or
+            learning parameters.
     """
     if not draws:
         raise ValueError("no capture draws to summarise")
@@ -63,8 +64,9 @@ def summarise_draws(draws: Sequence[dict]) -> dict[str, object]:
     for d in draws[1:]:
         if _shape(d) != shape:
             raise ValueError(
-                f"capture seed {d['seed']} was run with other tasks, policies or learning "
-                f"seeds than capture seed {first['seed']}: {_shape(d)} against {shape}"
+                f"capture seed {d['seed']} was run with other tasks, policies, learning "
+                f"seeds or parameters than capture seed {first['seed']}: {_shape(d)} "
+                f"against {shape}"
             )
     tasks: dict[str, object] = {}
     for task, entry in first["tasks"].items():
@@ -117,7 +119,7 @@ def summarise_draws(draws: Sequence[dict]) -> dict[str, object]:
 def _shape(results: dict) -> tuple:
     """What must agree between draws for their figures to pool."""
     tasks = tuple((t, tuple(e["policies"])) for t, e in results["tasks"].items())
-    return tasks, results["seeds"], results["params"]["epochs"]
+    return tasks, results["seeds"], tuple(sorted(results["params"].items()))
 
 
 def _report(summary: dict, seconds: float) -> str:
