@@ -8,6 +8,7 @@ from pathlib import Path
 import pytest
 
 from core.experiments import teach
+from core.experiments.teach_draws import unlike_the_paper
 from core.views.td import TDParams
 
 
@@ -56,7 +57,7 @@ def test_a_value_out_of_range_is_refused(
 
 
 def test_the_report_names_the_parameters_that_are_not_the_papers() -> None:
-    assert teach._unlike_the_paper(TDParams()) == ""
-    assert teach._unlike_the_paper(TDParams(epochs=100, decay=0.975)) == (
+    assert unlike_the_paper(TDParams().__dict__) == ""
+    assert unlike_the_paper(TDParams(epochs=100, decay=0.975).__dict__) == (
         ", learning: decay=0.975, epochs=100"
     )

@@ -29,7 +29,7 @@ import numpy as np
 
 from core.experiments import args as arg_types
 from core.experiments.teach_areas import area_report, area_variants
-from core.experiments.teach_draws import write_summary
+from core.experiments.teach_draws import unlike_the_paper, write_summary
 from core.geometry import line_of_sight
 from core.views.cache import MemoryPoseDiffCache, PoseDiffCache
 from core.views.capture import (
@@ -405,14 +405,6 @@ def learning_params(args: argparse.Namespace) -> TDParams:
     return TDParams(**given)
 
 
-def _unlike_the_paper(params: TDParams) -> str:
-    """``", learning: epochs=100, decay=0.975"`` for the parameters that are not the
-    paper's; empty when all are."""
-    paper = TDParams()
-    changed = [f"{k}={v:g}" for k, v in params.__dict__.items() if v != getattr(paper, k)]
-    return f", learning: {', '.join(changed)}" if changed else ""
-
-
 def run_draw(
     args: argparse.Namespace,
     seed: int,
@@ -555,7 +547,7 @@ def run_draw(
         f"memory={'on' if args.memory else 'off'}, "
         f"end_at_goal={'on' if args.end_at_goal else 'off'}"
         + (f" (line of sight within {args.oracle_radius:g} m)" if args.areas == "oracle" else "")
-        + _unlike_the_paper(params),
+        + unlike_the_paper(params.__dict__),
         "",
         f"pose difference: {json.dumps(quality)}",
         f"feasible views per pose (mean): {results['feasible_per_pose_mean']:.2f}; "

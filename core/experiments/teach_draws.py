@@ -20,7 +20,9 @@ from pathlib import Path
 
 import numpy as np
 
-__all__ = ["TARGET", "summarise_draws", "write_summary"]
+from core.views.td import TDParams
+
+__all__ = ["TARGET", "summarise_draws", "unlike_the_paper", "write_summary"]
 
 TARGET = 0.95
 """The success the issue asks for per task; the summary counts the runs that reach it."""
@@ -102,6 +104,7 @@ def summarise_draws(draws: Sequence[dict]) -> dict[str, object]:
         "capture_seeds": [d["seed"] for d in draws],
         "seeds": first["seeds"],
         "epochs": first["params"]["epochs"],
+        "params": first["params"],
         "target": TARGET,
         "draws": [
             {
@@ -122,13 +125,22 @@ def _shape(results: dict) -> tuple:
     return tasks, results["seeds"], tuple(sorted(results["params"].items()))
 
 
+def unlike_the_paper(params: dict) -> str:
+    """``", learning: decay=0.975, epochs=100"`` for the parameters that are not the
+    paper's (:class:`~core.views.td.TDParams`); empty when all are."""
+    paper = TDParams().__dict__
+    changed = [f"{k}={v:g}" for k, v in sorted(params.items()) if paper.get(k) != v]
+    return f", learning: {', '.join(changed)}" if changed else ""
+
+
 def _report(summary: dict, seconds: float) -> str:
     seeds = summary["capture_seeds"]
     lines = [
         "# Teaching experiment over capture draws",
         "",
-        f"capture seeds {seeds[0]}-{seeds[-1]}, {summary['seeds']} learning seeds each "
-        f"({seconds:.0f} s); each draw's own results in `capture_seed_S/`. Success is the "
+        f"capture seeds {seeds[0]}-{seeds[-1]}, {summary['seeds']} learning seeds each"
+        f"{unlike_the_paper(summary['params'])} ({seconds:.0f} s); each draw's own results "
+        "in `capture_seed_S/`. Success is the "
         "fraction of capture poses from which the greedy policy reaches the room; "
         "*planner*: each view valued by minus its path length to the room (what the draw's "
         "areas allow).",
