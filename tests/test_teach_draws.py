@@ -115,6 +115,14 @@ def test_two_capture_draws_are_run_and_summarised(
         assert entry["policies"]["rejection"]["success_rate_per_draw"] == per_draw
         assert entry["planner_success_per_draw"] == [d["tasks"][task]["planner_success"]
                                                      for d in draws]  # fmt: skip
+    for d in draws:  # where the robots fail: as many starts as the success leaves out
+        for task in d["tasks"].values():
+            planner_fails = sum(task["planner_failing_starts_by_place"].values())
+            assert planner_fails == round((1 - task["planner_success"]) * d["n_capture"])
+            r = task["policies"]["rejection"]
+            failing = sum(r["failing_starts_by_place"].values())
+            assert failing == pytest.approx((1 - r["success_rate"]) * d["n_capture"], abs=0.05)
+    assert (tmp_path / "capture_seed_1" / "failures.png").stat().st_size > 10_000
     report = (tmp_path / "report.md").read_text()
     assert re.search(r"^\| 2 \| [0-9.]+ \(\d+\) \| [0-9.]+ \| ", report, re.M), report
     assert "| runs at 0.95 or more | | | " in report

@@ -8,7 +8,13 @@ from core.experiments.teach import oracle_estimates
 from core.views.capture import capture_grid, choose_stored_views, doorway_poses
 from core.views.td import TDParams
 from core.views.teacher import EmulatedTeacher
-from core.views.training import build_view_world, destination_mask, greedy_success, train_task
+from core.views.training import (
+    build_view_world,
+    destination_mask,
+    greedy_reached,
+    greedy_success,
+    train_task,
+)
 from core.views.values import init_values
 from core.world import load_world
 
@@ -42,3 +48,9 @@ def test_teaching_with_ideal_areas_reaches_the_room():
     run = train_task(vw, teacher, np.random.default_rng(0), params=TDParams())
     assert run.signals > 0 and len(run.success) == 50
     assert before < 0.5 and run.success[-1] >= 0.9
+    # the success is the share of the poses the greedy policy reaches it from: which ones
+    untrained_reached = greedy_reached(vw, untrained, dest, np.random.default_rng(0))
+    assert untrained_reached.shape == dest.shape and untrained_reached.mean() == before
+    assert untrained_reached[dest].all()  # a robot starting inside is there
+    assert run.reached is not None and run.reached.mean() == run.success[-1]
+    assert run.reached[dest].all() and run.reached.sum() > untrained_reached.sum()

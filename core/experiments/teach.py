@@ -9,7 +9,9 @@ estimator reads back every estimate it needs that was computed before (so anothe
 it has not had before); then each task learned independently with
 epsilon-rejection and epsilon-greedy over ``--seeds`` learning seeds. Writes
 ``DIR/results.json``, ``DIR/report.md`` and the figures ``values_map.png`` (paper's Fig. 4),
-``values_3d.png`` (Fig. 5), ``goal_views.png`` (Fig. 6) and ``success.png``. With
+``values_3d.png`` (Fig. 5), ``goal_views.png`` (Fig. 6), ``success.png`` and
+``failures.png`` (the start poses the greedy policy fails from, beside the planner's:
+:mod:`core.experiments.teach_failures`; ``results.json`` counts them by place). With
 ``--capture-seeds N`` all of it for each of N capture draws, each into
 ``DIR/capture_seed_S/``, and their summary in ``DIR`` (:mod:`core.experiments.teach_draws`).
 Progress goes to stderr.
@@ -30,6 +32,7 @@ import numpy as np
 from core.experiments import args as arg_types
 from core.experiments.teach_areas import area_report, area_variants
 from core.experiments.teach_draws import unlike_the_paper, write_summary
+from core.experiments.teach_failures import failing_starts, plot_failures
 from core.geometry import line_of_sight
 from core.views.cache import MemoryPoseDiffCache, PoseDiffCache
 from core.views.capture import (
@@ -43,7 +46,14 @@ from core.views.estimates import CachedEstimates, CaptureEstimates, compute_esti
 from core.views.posediff import ESTIMATOR_VERSION, PoseDiff
 from core.views.td import TDParams
 from core.views.teacher import EmulatedTeacher
-from core.views.training import build_view_world, destination_mask, greedy_success, train_task
+from core.views.training import (
+    build_view_world,
+    destination_mask,
+    greedy_reached,
+    greedy_success,
+    planner_values,
+    train_task,
+)
 from core.views.values import init_values
 from core.world import load_world
 from core.world.model import World
@@ -485,6 +495,9 @@ def run_draw(
     }
     final_values: dict[str, np.ndarray] = {}
     curves: dict[tuple[str, str], list[float]] = {}
+    reached_runs: dict[str, list[np.ndarray]] = {}
+    planner_reached: dict[str, np.ndarray] = {}
+    destinations: dict[str, np.ndarray] = {}
     for task in TASKS:
         teacher = EmulatedTeacher(world, task)
         entry: dict[str, object] = {"untrained_success": None, "policies": {}}
@@ -516,9 +529,13 @@ def run_draw(
                 "teacher_signals": int(np.mean([r.signals for r in runs])),
                 "teacher_signals_per_seed": [r.signals for r in runs],
             }
+            entry["policies"][pol]["failing_starts_by_place"] = failing_starts(
+                capture, [r.reached for r in runs]
+            )
             curves[(task, pol)] = mean_curve.tolist()
             if pol == policies[0]:
                 final_values[task] = runs[0].values.copy()
+                reached_runs[task] = [r.reached for r in runs]
             _log(f"{task} {pol}: success {succ[:, -1].mean():.3f}, epochs_to_90 {e90}")
         untrained = init_values(1, len(views), np.random.default_rng([seed, 9]))[0]
         entry["untrained_success"] = greedy_success(
@@ -528,6 +545,12 @@ def run_draw(
             np.random.default_rng([seed, 10]),
             memory=args.memory,
         )
+        dest = destination_mask(vw, teacher)
+        planner_reached[task] = greedy_reached(
+            vw, planner_values(vw, dest), dest, np.random.default_rng(seed), memory=args.memory
+        )  # the draws of area_report's planner: the same success
+        entry["planner_failing_starts_by_place"] = failing_starts(capture, [planner_reached[task]])
+        destinations[task] = dest
         allowed = areas["ideal" if args.areas == "oracle" else "images"]["tasks"][task]
         entry["reachable"], entry["planner_success"] = allowed["bound"], allowed["planner_success"]
         entry["reachable_homing"] = allowed["homing_bound"]
@@ -539,6 +562,8 @@ def run_draw(
     results["seconds"] = time.perf_counter() - t0
     (out / "results.json").write_text(json.dumps(results, indent=2))
     _plots(out, world, capture, views, final_values, curves)
+    plot_failures(out / "failures.png", world, capture, views, destinations, reached_runs,
+                  planner_reached, policies[0])  # fmt: skip
     lines = [
         "# Teaching experiment",
         "",

@@ -41,6 +41,7 @@ __all__ = [
     "build_view_world",
     "destination_mask",
     "decision_due",
+    "greedy_reached",
     "greedy_success",
     "path_lengths",
     "planner_values",
@@ -167,12 +168,16 @@ class TaskRun:
         success: success rate of the greedy policy after each epoch, (epochs,).
         signals: teacher signals given (non-zero rewards or punishments).
         steps: steps taken.
+        reached: (N,) bool the capture poses from which the greedy policy reached the
+            destination after the last epoch (:func:`greedy_reached`; its mean is
+            ``success[-1]``); None before the first epoch.
     """
 
     values: np.ndarray
     success: list[float] = field(default_factory=list)
     signals: int = 0
     steps: int = 0
+    reached: np.ndarray | None = None
 
     @property
     def epochs_to_90(self) -> int | None:
@@ -241,7 +246,21 @@ def greedy_success(
     *,
     memory: bool = True,
 ) -> float:
-    """Fraction of all capture poses from which the greedy policy reaches ``dest`` in ``steps``.
+    """Fraction of all capture poses from which the greedy policy reaches ``dest`` in
+    ``steps``: the mean of :func:`greedy_reached`."""
+    return float(greedy_reached(world, values, dest, rng, steps, memory=memory).mean())
+
+
+def greedy_reached(
+    world: ViewWorld,
+    values: np.ndarray,
+    dest: np.ndarray,
+    rng: np.random.Generator,
+    steps: int = 100,
+    *,
+    memory: bool = True,
+) -> np.ndarray:
+    """(N,) bool: the capture poses from which the greedy policy reaches ``dest`` in ``steps``.
 
     Every capture pose starts one robot (all simulated at once). Whenever a decision is
     due (:func:`decision_due`) a robot takes the highest-valued of its
@@ -285,7 +304,7 @@ def greedy_success(
         step = np.where(target >= 0, world.move[pose, np.maximum(target, 0)], wander)
         pose = np.where(reached, pose, step)
         reached |= dest[pose]
-    return float(reached.mean())
+    return reached
 
 
 def reachable(world: ViewWorld, dest: np.ndarray, *, wander: bool = True) -> np.ndarray:
@@ -438,9 +457,10 @@ def train_task(
                 s, prev, target = start()
             else:
                 s, prev = s2, s
-        run.success.append(
-            greedy_success(world, values, dest, np.random.default_rng(evaluation), memory=memory)
+        run.reached = greedy_reached(
+            world, values, dest, np.random.default_rng(evaluation), memory=memory
         )
+        run.success.append(float(run.reached.mean()))
     return run
 
 
