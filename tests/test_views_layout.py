@@ -121,3 +121,30 @@ def test_the_layout_stores_doorways_then_junctions_then_spreads_the_rest():
     # every room holds a view besides its doorways (B's doorway view alone cannot teach B)
     for room in (r.name for r in world.rooms if r.kind == "room"):
         assert any(cap.rooms[v] == room and v not in doors for v in views)
+
+
+def test_inner_views_stand_two_metres_inside_every_open_doorway():
+    from core.views.capture import (
+        capture_grid,
+        doorway_poses,
+        inner_door_poses,
+        junction_poses,
+        stored_view_layout,
+    )
+
+    world = load_world()
+    cap = capture_grid(world, np.random.default_rng(0))
+    xy = cap.poses[:, :2]
+    inner = inner_door_poses(world, cap)
+    # the four open doors into rooms, in the world's order (A's west door is closed)
+    assert xy[inner].tolist() == [[11, 7], [12, 19], [25, 13], [21, 10]]
+    doors = [d for d in world.doors if d.open]
+    for pose, door in zip(inner, doors, strict=True):
+        assert cap.rooms[pose] == door.leads_to
+        assert np.linalg.norm(xy[pose] - np.asarray(door.center)) == pytest.approx(2.0)
+    corridors = {r.name for r in world.rooms if r.kind == "corridor"}
+    first = [*doorway_poses(world, xy), *junction_poses(cap, corridors)]
+    views = stored_view_layout(world, cap, 43, np.random.default_rng(1), inner_views=True)
+    assert views[len(first) : len(first) + len(inner)].tolist() == inner.tolist()
+    without = stored_view_layout(world, cap, 43, np.random.default_rng(1))
+    assert not set(inner.tolist()) <= set(without.tolist())  # the option adds them

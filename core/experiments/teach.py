@@ -89,6 +89,7 @@ def experiment_layout(
     n_views: int = N_VIEWS,
     estimate: Callable[[int, int], PoseDiff] | None = None,
     prefetch: Callable[[list[tuple[int, int]]], object] | None = None,
+    inner_views: bool = False,
 ) -> np.ndarray:
     """The experiment's ``n_views`` stored views (capture indices).
 
@@ -101,7 +102,9 @@ def experiment_layout(
     """
     rng = np.random.default_rng([seed, 1])
     if doorway_views:
-        return stored_view_layout(world, capture, n_views, rng, estimate, prefetch)
+        return stored_view_layout(
+            world, capture, n_views, rng, estimate, prefetch, inner_views=inner_views
+        )
     return choose_stored_views(capture.poses[:, :2], n_views, rng)
 
 
@@ -315,6 +318,13 @@ def parser() -> argparse.ArgumentParser:
         "(core.views.ahead; about 10 s)",
     )
     ap.add_argument(
+        "--inner-views",
+        action=argparse.BooleanOptionalAction,
+        default=False,
+        help="with --doorway-views, also store a view 2 m inside every room's open "
+        "doorways (core.views.capture.inner_door_poses)",
+    )
+    ap.add_argument(
         "--views",
         type=int,
         default=N_VIEWS,
@@ -440,6 +450,7 @@ def run_draw(
             estimate=estimates if args.ahead else None,
             # the layout's pose differences, all at once by the workers
             prefetch=lambda pairs: compute_estimates(estimates, pairs, args.workers),
+            inner_views=args.inner_views,
         )
     except ValueError as err:  # --views out of range for this map's capture grid
         ap.error(f"argument --views: {err}")
@@ -482,6 +493,7 @@ def run_draw(
         "oracle_radius_m": args.oracle_radius if args.areas == "oracle" else None,
         "doorway_views": bool(args.doorway_views),
         "views_ahead": bool(args.doorway_views and args.ahead),
+        "inner_views": bool(args.doorway_views and args.inner_views),
         "memory": bool(args.memory),
         "end_at_goal": bool(args.end_at_goal),
         "params": params.__dict__,

@@ -308,6 +308,42 @@ def corridor_walk(world: World, capture: CaptureSet) -> np.ndarray:
                     dtype=np.int64)  # fmt: skip
 
 
+INNER_DEPTH = 2.0
+"""Metres inside a room, straight in from an open doorway, of its inner view
+(:func:`inner_door_poses`)."""
+
+
+def inner_door_poses(world: World, capture: CaptureSet, depth: float = INNER_DEPTH) -> np.ndarray:
+    """Capture indices of one pose ``depth`` metres inside every room (kind ``"room"``)
+    straight in from each of its open doorways: the room's capture pose nearest
+    ``centre + depth u``, ``u`` the unit vector from the door's centre to the room's capture
+    pose nearest it (the doorway's own pose, within 0.5 m, left out). In the world's order of doors; rooms without a capture pose get none.
+
+    A room's own view deep inside it (as farthest-point sampling places one in a big room)
+    can be the only view feasible from the poses around it, and a robot that homed in on it
+    has nothing left to aim at: a view near the doorway is seen from the room's middle and
+    leads out.
+    """
+    xy = capture.poses[:, :2]
+    kinds = {r.name: r.kind for r in world.rooms}
+    out: list[int] = []
+    for door in world.doors:
+        if not door.open or kinds.get(door.leads_to) != "room":
+            continue
+        idx = np.flatnonzero([r == door.leads_to for r in capture.rooms])
+        if not len(idx):
+            continue
+        centre = np.asarray(door.center, dtype=np.float64)
+        off = np.linalg.norm(xy[idx] - centre, axis=1)
+        off = np.where(off > 0.5, off, np.inf)  # not the doorway's own pose
+        if not np.isfinite(off).any():
+            continue
+        first = xy[idx[np.argmin(off)]]
+        aim = centre + depth * (first - centre) / np.linalg.norm(first - centre)
+        out.append(int(idx[np.argmin(np.linalg.norm(xy[idx] - aim, axis=1))]))
+    return np.array(list(dict.fromkeys(out)), dtype=np.int64)
+
+
 def _with_room_views(
     views: np.ndarray, centres: np.ndarray, rooms: tuple[str, ...], doors: set[int]
 ) -> np.ndarray:
@@ -340,6 +376,8 @@ def stored_view_layout(
     rng: np.random.Generator,
     estimate: Callable[[int, int], PoseDiff] | None = None,
     prefetch: Callable[[list[tuple[int, int]]], object] | None = None,
+    *,
+    inner_views: bool = False,
 ) -> np.ndarray:
     """Where a person walking the robot around stores ``n_views`` views: in every open
     doorway and at every corridor junction first (the places where the way branches; as many
@@ -362,6 +400,8 @@ def stored_view_layout(
             ``v`` seen from capture pose ``s``; None: no views ahead.
         prefetch: given the pairs the views ahead will read, before they read them
             (:func:`core.views.ahead.views_ahead`); only after ``n_views`` was checked.
+        inner_views: also a view just inside every room's open doorways
+            (:func:`inner_door_poses`), right after the doorways and junctions.
 
     Returns:
         (n_views,) int64 capture indices, in the order chosen.
@@ -374,6 +414,8 @@ def stored_view_layout(
     corridors = {r.name for r in world.rooms if r.kind == "corridor"}
     doorways = doorway_poses(world, xy)
     include = [*doorways, *junction_poses(capture, corridors)]
+    if inner_views:
+        include += inner_door_poses(world, capture).tolist()
     include = list(dict.fromkeys(int(i) for i in include))
     distances = travel_distances(xy, capture.neighbors)
     if estimate is not None:
