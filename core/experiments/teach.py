@@ -549,15 +549,11 @@ def run_draw(
                 final_values[task] = runs[0].values.copy()
                 reached_runs[task] = [r.reached for r in runs]
             _log(f"{task} {pol}: success {succ[:, -1].mean():.3f}, epochs_to_90 {e90}")
+        dest = destination_mask(vw, teacher)
         untrained = init_values(1, len(views), np.random.default_rng([seed, 9]))[0]
         entry["untrained_success"] = greedy_success(
-            vw,
-            untrained,
-            destination_mask(vw, teacher),
-            np.random.default_rng([seed, 10]),
-            memory=args.memory,
+            vw, untrained, dest, np.random.default_rng([seed, 10]), memory=args.memory
         )
-        dest = destination_mask(vw, teacher)
         planner_reached[task] = greedy_reached(
             vw, planner_values(vw, dest), dest, np.random.default_rng(seed), memory=args.memory
         )  # the draws of area_report's planner: the same success

@@ -52,8 +52,8 @@ def summarise_draws(draws: Sequence[dict]) -> dict[str, object]:
         ``runs_at_target`` of ``runs``, ``epochs_to_90_per_draw`` (each draw's mean
         curve), ``first_epoch_at_90_mean`` (each run's first epoch at 90%, epochs + 1 for
         the ``runs_never_at_90``: the paper's claim, run by run), ``teacher_signals``
-        (mean); plus per draw the feasible views per pose, the
-        poses with none and the false-feasibility rate.
+        (mean); plus per draw the feasible views per pose, the poses with none and the
+        false-feasibility rate.
 
     Raises:
         ValueError: no draws, or draws that differ in tasks, policies, learning seeds or

@@ -2,10 +2,10 @@
 the destination, counted by the place they lie in and drawn on the map (``failures.png``).
 
 The success rate says how many capture poses fail, not which. On the built-in map they
-cluster: on some capture draws no robot starting inside room A reaches room B, whatever the
-values (the planner's too), because the room's own view lies deep inside it and nothing
-feasible from there leads out. :func:`failing_starts` counts them per place;
-:func:`plot_failures` shows them beside the planner's.
+cluster by the room the robot starts in: on capture draw 1, with the planner's values, no
+robot starting in room A reaches room B (99 of its 100 poses fail). :func:`failing_starts`
+counts them per place; :func:`plot_failures` shows them beside the planner's
+(``docs/results/teach/report.md``, notes of session 17).
 """
 
 from __future__ import annotations

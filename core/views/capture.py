@@ -317,12 +317,14 @@ def inner_door_poses(world: World, capture: CaptureSet, depth: float = INNER_DEP
     """Capture indices of one pose ``depth`` metres inside every room (kind ``"room"``)
     straight in from each of its open doorways: the room's capture pose nearest
     ``centre + depth u``, ``u`` the unit vector from the door's centre to the room's capture
-    pose nearest it (the doorway's own pose, within 0.5 m, left out). In the world's order of doors; rooms without a capture pose get none.
+    pose nearest it (the doorway's own pose, within 0.5 m, left out). In the world's order
+    of doors; rooms without a capture pose get none.
 
     A room's own view deep inside it (as farthest-point sampling places one in a big room)
-    can be the only view feasible from the poses around it, and a robot that homed in on it
-    has nothing left to aim at: a view near the doorway is seen from the room's middle and
-    leads out.
+    is not feasible from the doorway: a robot that enters homes in on the doorway's view and
+    walks out again, the room's view is never active, and the doorway's view, valued from
+    both sides, can end below the corridor's. A view near the doorway is seen from the
+    doorway and from the room's middle (``docs/results/teach/inner_views/``).
     """
     xy = capture.poses[:, :2]
     kinds = {r.name: r.kind for r in world.rooms}
