@@ -25,6 +25,7 @@ import os
 import sys
 import time
 from collections.abc import Callable
+from dataclasses import fields
 from pathlib import Path
 
 import numpy as np
@@ -418,8 +419,8 @@ def main(argv: list[str] | None = None, pose_cache: PoseCacheFactory | None = No
 def learning_params(args: argparse.Namespace) -> TDParams:
     """The paper's :class:`TDParams` with the options given (``--quick``: 10 epochs unless
     ``--epochs`` says otherwise)."""
-    given = {k: getattr(args, k) for k in ("alpha", "gamma", "epsilon", "decay", "epochs",
-                                           "steps") if getattr(args, k) is not None}  # fmt: skip
+    given = {f.name: getattr(args, f.name) for f in fields(TDParams)}
+    given = {k: v for k, v in given.items() if v is not None}
     if args.quick:
         given.setdefault("epochs", 10)
     return TDParams(**given)
@@ -475,11 +476,9 @@ def run_draw(
     ideal = oracle_estimates(world, capture, views, args.oracle_radius, sight)
     ideal_world = build_view_world(capture, views, ideal, move=args.move)
     vw = ideal_world if args.areas == "oracle" else image_world
+    destinations = {t: destination_mask(vw, EmulatedTeacher(world, t)) for t in TASKS}
     areas = area_report(
-        area_variants(image_world, ideal_world, sight),
-        {t: destination_mask(vw, EmulatedTeacher(world, t)) for t in TASKS},
-        seed,
-        memory=args.memory,
+        area_variants(image_world, ideal_world, sight), destinations, seed, memory=args.memory
     )
     params = learning_params(args)
     seeds = 2 if args.quick else args.seeds
@@ -509,7 +508,6 @@ def run_draw(
     curves: dict[tuple[str, str], list[float]] = {}
     reached_runs: dict[str, list[np.ndarray]] = {}
     planner_reached: dict[str, np.ndarray] = {}
-    destinations: dict[str, np.ndarray] = {}
     for task in TASKS:
         teacher = EmulatedTeacher(world, task)
         entry: dict[str, object] = {"untrained_success": None, "policies": {}}
@@ -541,15 +539,14 @@ def run_draw(
                 "teacher_signals": int(np.mean([r.signals for r in runs])),
                 "teacher_signals_per_seed": [r.signals for r in runs],
             }
-            entry["policies"][pol]["failing_starts_by_place"] = failing_starts(
-                capture, [r.reached for r in runs]
-            )
+            reached = [r.reached for r in runs]
+            entry["policies"][pol]["failing_starts_by_place"] = failing_starts(capture, reached)
             curves[(task, pol)] = mean_curve.tolist()
             if pol == policies[0]:
                 final_values[task] = runs[0].values.copy()
-                reached_runs[task] = [r.reached for r in runs]
+                reached_runs[task] = reached
             _log(f"{task} {pol}: success {succ[:, -1].mean():.3f}, epochs_to_90 {e90}")
-        dest = destination_mask(vw, teacher)
+        dest = destinations[task]
         untrained = init_values(1, len(views), np.random.default_rng([seed, 9]))[0]
         entry["untrained_success"] = greedy_success(
             vw, untrained, dest, np.random.default_rng([seed, 10]), memory=args.memory
@@ -558,7 +555,6 @@ def run_draw(
             vw, planner_values(vw, dest), dest, np.random.default_rng(seed), memory=args.memory
         )  # the draws of area_report's planner: the same success
         entry["planner_failing_starts_by_place"] = failing_starts(capture, [planner_reached[task]])
-        destinations[task] = dest
         allowed = areas["ideal" if args.areas == "oracle" else "images"]["tasks"][task]
         entry["reachable"], entry["planner_success"] = allowed["bound"], allowed["planner_success"]
         entry["reachable_homing"] = allowed["homing_bound"]

@@ -70,6 +70,7 @@ def summarise_draws(draws: Sequence[dict]) -> dict[str, object]:
                 f"seeds or parameters than capture seed {first['seed']}: {_shape(d)} "
                 f"against {shape}"
             )
+    never = first["params"]["epochs"] + 1  # a run's first epoch at 90% when it never was
     tasks: dict[str, object] = {}
     for task, entry in first["tasks"].items():
         policies: dict[str, object] = {}
@@ -78,7 +79,6 @@ def summarise_draws(draws: Sequence[dict]) -> dict[str, object]:
             means = [r["success_rate"] for r in per_draw]
             runs = [s for r in per_draw for s in r["success_rate_per_seed"]]
             mean, stderr = _mean_and_stderr(means)
-            never = first["params"]["epochs"] + 1
             first_90 = [never if e is None else e
                         for r in per_draw for e in r["epochs_to_90_per_seed"]]  # fmt: skip
             policies[pol] = {
@@ -133,15 +133,15 @@ def unlike_the_paper(params: dict) -> str:
     return f", learning: {', '.join(changed)}" if changed else ""
 
 
-def _report(summary: dict, seconds: float) -> str:
+def _report(summary: dict) -> str:
     seeds = summary["capture_seeds"]
     lines = [
         "# Teaching experiment over capture draws",
         "",
         f"capture seeds {seeds[0]}-{seeds[-1]}, {summary['seeds']} learning seeds each"
-        f"{unlike_the_paper(summary['params'])} ({seconds:.0f} s); each draw's own results "
-        "in `capture_seed_S/`. Success is the "
-        "fraction of capture poses from which the greedy policy reaches the room; "
+        f"{unlike_the_paper(summary['params'])} ({summary['seconds']:.0f} s); each draw's "
+        "own results in `capture_seed_S/`. Success is the fraction of capture poses from "
+        "which the greedy policy reaches the room; "
         "*planner*: each view valued by minus its path length to the room (what the draw's "
         "areas allow).",
         "",
@@ -219,6 +219,6 @@ def write_summary(out: Path, draws: Sequence[dict], seconds: float) -> dict[str,
     summary["seconds"] = seconds
     out.mkdir(parents=True, exist_ok=True)
     (out / "results.json").write_text(json.dumps(summary, indent=2))
-    (out / "report.md").write_text(_report(summary, seconds))
+    (out / "report.md").write_text(_report(summary))
     _plot(out / "draws.png", summary)
     return summary

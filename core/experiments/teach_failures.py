@@ -24,6 +24,11 @@ ELSEWHERE = "elsewhere"
 """The place of a capture pose that lies in no named room or corridor."""
 
 
+def _failed_share(reached: Sequence[np.ndarray]) -> np.ndarray:
+    """(N,) float64 the share of the runs that failed from each start pose."""
+    return np.mean([~np.asarray(r, dtype=bool) for r in reached], axis=0)
+
+
 def failing_starts(capture: CaptureSet, reached: Sequence[np.ndarray]) -> dict[str, float]:
     """Per place, the mean number of start poses there from which the runs failed.
 
@@ -37,7 +42,7 @@ def failing_starts(capture: CaptureSet, reached: Sequence[np.ndarray]) -> dict[s
     """
     if not reached:
         return {}
-    failed = np.mean([~np.asarray(r, dtype=bool) for r in reached], axis=0)  # (N,)
+    failed = _failed_share(reached)
     totals: dict[str, float] = {}
     for s in np.flatnonzero(failed):
         place = capture.rooms[int(s)] or ELSEWHERE
@@ -80,7 +85,7 @@ def plot_failures(
             ax = axes[row, col]
             for a, b in zip(world.segments.a, world.segments.b, strict=True):
                 ax.plot([a[0], b[0]], [a[1], b[1]], "k-", lw=0.8)
-            failed = np.mean([~np.asarray(r, dtype=bool) for r in reached], axis=0)
+            failed = _failed_share(reached)
             dest = destinations[task]
             ax.scatter(*xy[dest].T, s=10, color="tab:green", label="destination")
             ok = ~dest & (failed == 0)
