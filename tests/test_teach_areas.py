@@ -6,8 +6,9 @@ import numpy as np
 import pytest
 
 from core.experiments.teach import oracle_estimates
-from core.experiments.teach_areas import area_report, area_variants
+from core.experiments.teach_areas import VARIANTS, area_report, area_variants
 from core.views.capture import capture_grid, choose_stored_views, doorway_poses
+from core.views.posediff import PoseDiff
 from core.views.teacher import EmulatedTeacher
 from core.views.training import build_view_world, destination_mask
 from core.world import load_world
@@ -46,3 +47,35 @@ def test_combining_with_areas_inside_the_ideal_ones(report: dict) -> None:
     assert report["ideal_where_images_agree"] == report["images"]  # the smaller areas
     assert report["ideal_plus_images_false"] == report["ideal"]  # nothing false to add
     assert report["images"]["feasible_per_pose"] < report["ideal"]["feasible_per_pose"]
+
+
+def test_the_image_areas_less_their_pairs_through_walls_and_plus_the_links_between_places() -> None:
+    world = load_world()
+    cap = capture_grid(world, np.random.default_rng(0))
+    doors = doorway_poses(world, cap.poses[:, :2])
+    views = choose_stored_views(cap.poses[:, :2], 43, np.random.default_rng(1), include=doors)
+    small = build_view_world(cap, views, oracle_estimates(world, cap, views, 3.0))
+    ideal = build_view_world(cap, views, oracle_estimates(world, cap, views, 8.0))
+    sight = build_view_world(cap, views, oracle_estimates(world, cap, views, np.inf))
+    # one false pair through a wall: a pose in room B sees a view in room A
+    rooms = np.asarray(cap.rooms)
+    s = int(np.flatnonzero(rooms == "B")[0])
+    v = int(np.flatnonzero(rooms[views] == "A")[0])
+    assert not sight.feasible_mask[s, v]
+    mask = small.feasible_mask.copy()
+    mask[s, v] = True
+    images = build_view_world(
+        cap, views, lambda i, j: PoseDiff(0.0, 0.0, 1, 1, 1.0, 0.0, False, bool(mask[i, j]))
+    )
+    variants = area_variants(images, ideal, sight.feasible_mask)
+    assert tuple(variants) == VARIANTS
+    in_sight = variants["images_in_sight"].feasible_mask
+    assert not in_sight[s, v] and (in_sight == small.feasible_mask).all()
+    plus = variants["images_plus_links_between_places"].feasible_mask
+    between = rooms[:, None] != rooms[views][None, :]
+    # the ideal pairs between places are added, nothing else changes
+    assert (plus == (mask | (ideal.feasible_mask & between))).all()
+    assert (plus & ~mask).any()
+    both = variants["images_in_sight_plus_links_between_places"].feasible_mask
+    assert (both == (small.feasible_mask | (ideal.feasible_mask & between))).all()
+    assert len(variants["images_in_sight"].feasible[s]) == len(images.feasible[s]) - 1

@@ -61,3 +61,18 @@ def test_the_report_names_the_parameters_that_are_not_the_papers() -> None:
     assert unlike_the_paper(TDParams(epochs=100, decay=0.975).__dict__) == (
         ", learning: decay=0.975, epochs=100"
     )
+
+
+def test_every_areas_choice_learns_on_a_variant_of_what_the_areas_allow(
+    tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    from core.experiments.teach_areas import VARIANTS
+
+    assert set(teach.AREAS.values()) <= set(VARIANTS)
+    for choice in teach.AREAS:
+        assert teach.parser().parse_args(["--areas", choice, "--out", "x"]).areas == choice
+    with pytest.raises(SystemExit) as exc:
+        teach.main(["--areas", "walls", "--out", str(tmp_path / "out")])
+    assert exc.value.code == 2
+    assert "argument --areas: invalid choice: 'walls'" in capsys.readouterr().err
+    assert not (tmp_path / "out").exists()

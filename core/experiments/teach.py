@@ -65,6 +65,15 @@ PoseCacheFactory = Callable[[str, object, str], PoseDiffCache]
 N_VIEWS = 43
 """Stored views by default, as in the paper."""
 
+AREAS: dict[str, str] = {
+    "images": "images",
+    "oracle": "ideal",
+    "images-in-sight": "images_in_sight",
+    "images-plus-links-between-places": "images_plus_links_between_places",
+    "images-in-sight-plus-links-between-places": "images_in_sight_plus_links_between_places",
+}
+"""``--areas`` choice -> the variant of :func:`~core.experiments.teach_areas.area_variants`
+the tasks are learned on."""
 LAST_EPOCHS = 10
 """Epochs at the end of training whose mean success is reported beside the last one's: each
 seed's success swings from epoch to epoch, so the last epoch alone is a draw."""
@@ -169,6 +178,11 @@ def views_in_sight(world: World, capture: CaptureSet, views: np.ndarray) -> np.n
     """(N, V) bool: a clear line from each capture pose to each stored view (hidden poses)."""
     xy = capture.poses[:, :2]
     return line_of_sight(xy, xy[np.asarray(views)], world.segments.a, world.segments.b)
+
+
+def _reads_ideal(areas: str) -> bool:
+    """Whether the ``--areas`` choice takes pairs from the ideal areas (``--oracle-radius``)."""
+    return areas == "oracle" or "between-places" in areas
 
 
 def oracle_estimates(world, capture, views, radius: float, sight: np.ndarray | None = None):
@@ -291,11 +305,15 @@ def parser() -> argparse.ArgumentParser:
     )
     ap.add_argument(
         "--areas",
-        choices=("images", "oracle"),
+        choices=tuple(AREAS),
         default="images",
         help="images: feasibility from the pose difference of the panoramas; oracle: the "
         "hidden poses decide (line of sight within --oracle-radius), an upper bound on what "
-        "the learning can do with ideal perception",
+        "the learning can do with ideal perception; images-in-sight, "
+        "images-plus-links-between-places, images-in-sight-plus-links-between-places: the "
+        "image areas less their pairs through walls, plus the ideal pairs between places "
+        "(within --oracle-radius), or both (core.experiments.teach_areas; a diagnosis: the "
+        "hidden poses decide part)",
     )
     ap.add_argument(
         "--oracle-radius",
@@ -475,11 +493,10 @@ def run_draw(
     sight = views_in_sight(world, capture, views)
     ideal = oracle_estimates(world, capture, views, args.oracle_radius, sight)
     ideal_world = build_view_world(capture, views, ideal, move=args.move)
-    vw = ideal_world if args.areas == "oracle" else image_world
+    variants = area_variants(image_world, ideal_world, sight)
+    vw = variants[AREAS[args.areas]]
     destinations = {t: destination_mask(vw, EmulatedTeacher(world, t)) for t in TASKS}
-    areas = area_report(
-        area_variants(image_world, ideal_world, sight), destinations, seed, memory=args.memory
-    )
+    areas = area_report(variants, destinations, seed, memory=args.memory)
     params = learning_params(args)
     seeds = 2 if args.quick else args.seeds
     policies = ("rejection", "greedy") if args.policy == "both" else (args.policy,)
@@ -489,7 +506,7 @@ def run_draw(
         "seeds": seeds,
         "move": args.move,
         "areas": args.areas,
-        "oracle_radius_m": args.oracle_radius if args.areas == "oracle" else None,
+        "oracle_radius_m": args.oracle_radius if _reads_ideal(args.areas) else None,
         "doorway_views": bool(args.doorway_views),
         "views_ahead": bool(args.doorway_views and args.ahead),
         "inner_views": bool(args.doorway_views and args.inner_views),
@@ -555,7 +572,7 @@ def run_draw(
             vw, planner_values(vw, dest), dest, np.random.default_rng(seed), memory=args.memory
         )  # the draws of area_report's planner: the same success
         entry["planner_failing_starts_by_place"] = failing_starts(capture, [planner_reached[task]])
-        allowed = areas["ideal" if args.areas == "oracle" else "images"]["tasks"][task]
+        allowed = areas[AREAS[args.areas]]["tasks"][task]
         entry["reachable"], entry["planner_success"] = allowed["bound"], allowed["planner_success"]
         entry["reachable_homing"] = allowed["homing_bound"]
         entry["success_rate"] = entry["policies"][policies[0]]["success_rate"]
@@ -575,7 +592,7 @@ def run_draw(
         f"{seeds} seeds, move={args.move}, areas={args.areas}, "
         f"memory={'on' if args.memory else 'off'}, "
         f"end_at_goal={'on' if args.end_at_goal else 'off'}"
-        + (f" (line of sight within {args.oracle_radius:g} m)" if args.areas == "oracle" else "")
+        + (f" (line of sight within {args.oracle_radius:g} m)" if _reads_ideal(args.areas) else "")
         + unlike_the_paper(params.__dict__),
         "",
         f"pose difference: {json.dumps(quality)}",

@@ -20,7 +20,16 @@ Variants (all over the same stored views and the same motion):
   whose poses lie in different rooms (the links the images mostly miss);
 - ``ideal_where_images_agree``: the pairs both call feasible (the images' recall, none of
   their false areas);
-- ``ideal_plus_images_false``: ideal, plus the image-feasible pairs without line of sight.
+- ``ideal_plus_images_false``: ideal, plus the image-feasible pairs without line of sight;
+- ``images_in_sight``: the images, less their feasible pairs without line of sight (a
+  reliability test that never links through a wall);
+- ``images_plus_links_between_places``: the images, plus the ideal pairs whose poses lie in
+  different places (a room and a corridor, or two corridors: the door and junction links
+  the images mostly miss);
+- ``images_in_sight_plus_links_between_places``: both changes at once.
+
+The last three answer what an estimator change must bring; teaching on them
+(``pavlov experiment teach --areas``) reads the hidden poses and is a diagnosis only.
 """
 
 from __future__ import annotations
@@ -31,20 +40,36 @@ import numpy as np
 
 from core.views.training import ViewWorld, greedy_success, planner_values, reachable
 
-__all__ = ["DOOR_LINK_M", "area_report", "area_variants"]
+__all__ = ["DOOR_LINK_M", "VARIANTS", "area_report", "area_variants"]
 
 DOOR_LINK_M = 1.5
 """Pairs in different rooms at most this far apart stay in ``ideal_without_door_links``
 (the grid neighbours on either side of a doorway)."""
 
 
-def _with_mask(world: ViewWorld, mask: np.ndarray, at_view: np.ndarray) -> ViewWorld:
+VARIANTS: tuple[str, ...] = (
+    "images",
+    "ideal",
+    "ideal_without_door_links",
+    "ideal_where_images_agree",
+    "ideal_plus_images_false",
+    "images_in_sight",
+    "images_plus_links_between_places",
+    "images_in_sight_plus_links_between_places",
+)
+"""The variants of :func:`area_variants`, in its order."""
+
+
+def _with_mask(
+    world: ViewWorld, mask: np.ndarray, at_view: np.ndarray, move: np.ndarray | None = None
+) -> ViewWorld:
     mask = np.asarray(mask, dtype=bool)
     return replace(
         world,
         feasible=tuple(np.flatnonzero(row) for row in mask),
         feasible_mask=mask,
         at_view=np.asarray(at_view, dtype=bool) & mask,
+        move=world.move if move is None else move,
     )
 
 
@@ -64,6 +89,10 @@ def area_variants(
     far = np.linalg.norm(xy[:, None] - xy[views][None], axis=2) > DOOR_LINK_M
     door_link = far & (rooms[:, None] != rooms[views][None, :])
     img, ok = images.feasible_mask, ideal.feasible_mask
+    in_sight = img & (line_of_sight | images.at_view)
+    between = ok & (rooms[:, None] != rooms[views][None, :]) & ~img
+    at_between = images.at_view | (ideal.at_view & between)
+    move_between = np.where(between, ideal.move, images.move)  # the added pairs move as ideal
     return {
         "images": images,
         "ideal": ideal,
@@ -71,6 +100,13 @@ def area_variants(
         "ideal_where_images_agree": _with_mask(ideal, ok & img, ideal.at_view),
         "ideal_plus_images_false": _with_mask(
             ideal, ok | (img & ~line_of_sight), ideal.at_view | (images.at_view & ~ok)
+        ),
+        "images_in_sight": _with_mask(images, in_sight, images.at_view),
+        "images_plus_links_between_places": _with_mask(
+            images, img | between, at_between, move_between
+        ),
+        "images_in_sight_plus_links_between_places": _with_mask(
+            images, in_sight | between, at_between, move_between
         ),
     }
 
