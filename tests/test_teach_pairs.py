@@ -59,6 +59,13 @@ def test_the_figures_of_perfect_perception(setup) -> None:
         runs = task["taught_success_per_seed"]
         assert len(runs) == tp.TAUGHT_SEEDS and max(runs) <= task["bound"]
         assert min(runs) >= 0.95, name
+    by_route = res["routes"]
+    assert by_route["columns"]["pairs"] == by_route["consensus"]["pairs"] == 0
+    features = by_route["features"]
+    moving = (tp._truth(world, capture)["dist"] >= 0.5).sum()  # off the diagonal, not at a view
+    assert features["pairs"] == features["right"] > 0
+    assert features["pairs"] == res["feasible_pairs"] - (res["pairs"] - moving)
+    assert features["without_line_of_sight"] == features["more_than_45_deg_off"] == 0
     for pairs in res["rotation"].values():
         assert pairs["pairs"] > 100 and pairs["features_rotation_right"] == 1.0
         assert pairs["features_direction_right_where_rotation_right"] == 1.0
@@ -113,3 +120,21 @@ def test_bad_worker_counts_are_refused(tmp_path: Path, capsys: pytest.CaptureFix
         tp.main(["--workers", "0", "--out", str(tmp_path)])
     assert stopped.value.code == 2
     assert "argument --workers: must be at least 1, got 0" in capsys.readouterr().err
+
+
+def test_each_feasible_pair_is_put_down_to_what_made_it_feasible() -> None:
+    nan = np.nan
+    table = {
+        # pairs (0, 1): the features; (0, 2): the columns alone; (1, 0): the agreement (too
+        # few columns alone); (1, 2): infeasible, though its columns pass; (2, 0): infeasible;
+        # (2, 1): the agreement (its columns conflict)
+        "feasible": np.array([[1, 1, 1], [1, 1, 0], [0, 1, 1]], float),
+        "feat_feasible": np.array([[1, 1, 0], [0, 1, 0], [0, 0, 1]], float),
+        "col_agreeing": np.array([[nan, 90, 90], [10, nan, 90], [90, 90, nan]]),
+        "col_geometric": np.array([[nan, 300, 300], [100, nan, 300], [300, 300, nan]]),
+        "col_conflicting": np.array([[nan, 0, 0], [0, nan, 0], [0, 99, nan]]),
+    }
+    got = tp.routes(table)
+    # the diagonal holds feat_feasible 1: the robot at its own view counts as the features'
+    assert got.tolist() == [[0, 0, 1], [2, 0, -1], [-1, 2, 0]]
+    assert tp.ROUTES[1] == "columns" and tp.ROUTES[2] == "consensus"

@@ -17,6 +17,9 @@ hypothesis whatever its reliability. From them:
 - **the rotation across doors**: for the door links and for the pairs in one room in line of
   sight within 8 m, the share whose rotation the features or the columns get right, and the
   share of the features' directions that are right where their rotation is;
+- **routes**: the feasible pairs by what made them so -- the features, the column check alone,
+  or the two agreeing (:func:`routes`) -- with how many of each go through a wall, point more
+  than 45 degrees off, or are right;
 - **a perfect reliability test**: the same for the teaching experiment's 43 views when a
   pair is feasible exactly when it has line of sight and some right estimate, and what
   teaching (epsilon-rejection, the paper's parameters, :data:`TAUGHT_SEEDS` seeds) reaches
@@ -45,7 +48,12 @@ from core.experiments.teach import TASKS, experiment_capture, experiment_layout
 from core.experiments.teach_areas import area_report
 from core.geometry import line_of_sight, wrap_angle
 from core.views.capture import CaptureSet
-from core.views.columns import column_pose_difference
+from core.views.columns import (
+    MAX_CONFLICTING,
+    MIN_AGREEING,
+    MIN_GEOMETRIC,
+    column_pose_difference,
+)
 from core.views.posediff import (
     ESTIMATOR_VERSION,
     PoseDiff,
@@ -216,6 +224,47 @@ def _right_parts(table: dict[str, np.ndarray], truth: dict[str, np.ndarray]
     }
 
 
+ROUTES: tuple[str, ...] = ("features", "columns", "consensus")
+
+
+def routes(table: dict[str, np.ndarray]) -> np.ndarray:
+    """(N, N) int: what made each feasible pair of the table feasible, an index into
+    :data:`ROUTES` (-1 where infeasible): the features' own test (a feasible pair the features
+    find feasible is theirs: the column check only keeps or rejects it), else the column check
+    feasible on its own, else the two estimates' agreement
+    (:data:`~core.views.posediff.CONSENSUS`)."""
+    used = table["feasible"] == 1
+    col = (
+        (table["col_agreeing"] >= MIN_AGREEING)
+        & (table["col_geometric"] >= MIN_GEOMETRIC)
+        & (table["col_conflicting"] <= MAX_CONFLICTING)
+    )
+    route = np.where(table["feat_feasible"] == 1, 0, np.where(col, 1, 2))
+    return np.where(used, route, -1)
+
+
+def _route_figures(table: dict[str, np.ndarray], truth: dict[str, np.ndarray], off_diag: np.ndarray
+                   ) -> dict[str, dict[str, int]]:  # fmt: skip
+    """Per route (:func:`routes`), over the feasible pairs off the diagonal and not at the
+    view: how many, how many without line of sight, how many more than
+    :data:`FALSE_DIRECTION_DEG` off, and how many right (line of sight, within
+    :data:`RIGHT_DIRECTION_DEG`)."""
+    route = routes(table)
+    moving = off_diag & (table["at_view"] != 1)
+    off = _off(table["direction"], truth["direction"])
+    sight = truth["sight"]
+    out = {}
+    for k, name in enumerate(ROUTES):
+        pairs = moving & (route == k)
+        out[name] = {
+            "pairs": int(pairs.sum()),
+            "without_line_of_sight": int((pairs & ~sight).sum()),
+            "more_than_45_deg_off": int((pairs & (off > np.radians(FALSE_DIRECTION_DEG))).sum()),
+            "right": int((pairs & sight & (off < np.radians(RIGHT_DIRECTION_DEG))).sum()),
+        }
+    return out
+
+
 def _rotation_figures(right: dict[str, np.ndarray], pairs: np.ndarray
                       ) -> dict[str, float | int | None]:  # fmt: skip
     """Over the (N, N) bool ``pairs``: how often the features' and the columns' rotation is
@@ -289,6 +338,7 @@ def summarise(world: World, capture: CaptureSet, table: dict[str, np.ndarray],
             if (door & col_right).any()
             else None,
         },
+        "routes": _route_figures(table, truth, off_diag),
         "rotation": {
             "door_links": _rotation_figures(right, door),
             "one_room": _rotation_figures(right, one_room),
@@ -323,6 +373,15 @@ def _report(results: dict[str, object]) -> str:
         f"from the columns {d['right_columns']}, from either {d['right_either']} (median "
         f"{d['columns_geometric_median_when_right']} geometric columns where the columns are "
         "right)",
+        "",
+        "| route to feasible (not at the view) | pairs | without line of sight | more than 45 "
+        "degrees off | right |",
+        "| --- | --- | --- | --- | --- |",
+        *(
+            f"| {name} | {r['pairs']} | {r['without_line_of_sight']} | "
+            f"{r['more_than_45_deg_off']} | {r['right']} |"
+            for name, r in results["routes"].items()
+        ),
         "",
         "| areas | " + " | ".join(f"{t} bound | {t} planner" for t in TASKS) + " |",
         "| --- | " + " | ".join("--- | ---" for _ in TASKS) + " |",
