@@ -15,7 +15,9 @@ from core.world import load_world
 
 
 @pytest.fixture(scope="module")
-def report() -> dict:
+def layout():
+    """The built-in map's capture grid, 43 views spread from its doorways, and their ideal
+    areas of 3 m, 8 m and any reach."""
     world = load_world()
     cap = capture_grid(world, np.random.default_rng(0))
     doors = doorway_poses(world, cap.poses[:, :2])
@@ -24,8 +26,13 @@ def report() -> dict:
     def areas(radius: float):
         return build_view_world(cap, views, oracle_estimates(world, cap, views, radius))
 
+    return world, cap, views, areas(3.0), areas(8.0), areas(np.inf)
+
+
+@pytest.fixture(scope="module")
+def report(layout) -> dict:
+    world, _, _, small, ideal, sight = layout
     # 3 m areas stand in for the images: inside the ideal ones, with no false area
-    small, ideal, sight = areas(3.0), areas(8.0), areas(np.inf)
     dests = {t: destination_mask(ideal, EmulatedTeacher(world, t)) for t in ("A", "B", "Lab")}
     return area_report(area_variants(small, ideal, sight.feasible_mask), dests, 0)
 
@@ -49,14 +56,10 @@ def test_combining_with_areas_inside_the_ideal_ones(report: dict) -> None:
     assert report["images"]["feasible_per_pose"] < report["ideal"]["feasible_per_pose"]
 
 
-def test_the_image_areas_less_their_pairs_through_walls_and_plus_the_links_between_places() -> None:
-    world = load_world()
-    cap = capture_grid(world, np.random.default_rng(0))
-    doors = doorway_poses(world, cap.poses[:, :2])
-    views = choose_stored_views(cap.poses[:, :2], 43, np.random.default_rng(1), include=doors)
-    small = build_view_world(cap, views, oracle_estimates(world, cap, views, 3.0))
-    ideal = build_view_world(cap, views, oracle_estimates(world, cap, views, 8.0))
-    sight = build_view_world(cap, views, oracle_estimates(world, cap, views, np.inf))
+def test_the_image_areas_less_their_pairs_through_walls_and_plus_the_links_between_places(
+    layout,
+) -> None:
+    _, cap, views, small, ideal, sight = layout
     # one false pair through a wall: a pose in room B sees a view in room A
     rooms = np.asarray(cap.rooms)
     s = int(np.flatnonzero(rooms == "B")[0])

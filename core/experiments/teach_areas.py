@@ -87,10 +87,11 @@ def area_variants(
     xy = capture.poses[:, :2]
     rooms = np.asarray(capture.rooms, dtype=object)
     far = np.linalg.norm(xy[:, None] - xy[views][None], axis=2) > DOOR_LINK_M
-    door_link = far & (rooms[:, None] != rooms[views][None, :])
+    other_place = rooms[:, None] != rooms[views][None, :]
+    door_link = far & other_place
     img, ok = images.feasible_mask, ideal.feasible_mask
     in_sight = img & (line_of_sight | images.at_view)
-    between = ok & (rooms[:, None] != rooms[views][None, :]) & ~img
+    between = ok & other_place & ~img
     at_between = images.at_view | (ideal.at_view & between)
     move_between = np.where(between, ideal.move, images.move)  # the added pairs move as ideal
     return {

@@ -48,12 +48,7 @@ from core.experiments.teach import TASKS, experiment_capture, experiment_layout
 from core.experiments.teach_areas import area_report
 from core.geometry import line_of_sight, wrap_angle
 from core.views.capture import CaptureSet
-from core.views.columns import (
-    MAX_CONFLICTING,
-    MIN_AGREEING,
-    MIN_GEOMETRIC,
-    column_pose_difference,
-)
+from core.views.columns import column_pose_difference, feasible_counts
 from core.views.posediff import (
     ESTIMATOR_VERSION,
     PoseDiff,
@@ -234,11 +229,7 @@ def routes(table: dict[str, np.ndarray]) -> np.ndarray:
     feasible on its own, else the two estimates' agreement
     (:data:`~core.views.posediff.CONSENSUS`)."""
     used = table["feasible"] == 1
-    col = (
-        (table["col_agreeing"] >= MIN_AGREEING)
-        & (table["col_geometric"] >= MIN_GEOMETRIC)
-        & (table["col_conflicting"] <= MAX_CONFLICTING)
-    )
+    col = feasible_counts(table["col_agreeing"], table["col_geometric"], table["col_conflicting"])
     route = np.where(table["feat_feasible"] == 1, 0, np.where(col, 1, 2))
     return np.where(used, route, -1)
 

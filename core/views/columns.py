@@ -56,6 +56,7 @@ __all__ = [
     "MIN_GEOMETRIC",
     "column_features",
     "column_pose_difference",
+    "feasible_counts",
 ]
 
 WALL_HEIGHTS = np.linspace(0.2, 1.95, 18)
@@ -273,7 +274,19 @@ class ColumnEstimate:
 
     @property
     def feasible(self) -> bool:
-        return self.agreeing >= MIN_AGREEING and self.geometric >= MIN_GEOMETRIC and self.consistent
+        return bool(feasible_counts(self.agreeing, self.geometric, self.conflicting))
+
+
+def feasible_counts(agreeing, geometric, conflicting):
+    """Whether a hypothesis with these verification counts is feasible on its own: at least
+    :data:`MIN_AGREEING` agreeing and :data:`MIN_GEOMETRIC` geometric columns, at most
+    :data:`MAX_CONFLICTING` conflicting ones. Scalars give a bool, arrays a bool array (NaN
+    counts are not feasible)."""
+    return (
+        (np.asarray(agreeing) >= MIN_AGREEING)
+        & (np.asarray(geometric) >= MIN_GEOMETRIC)
+        & (np.asarray(conflicting) <= MAX_CONFLICTING)
+    )
 
 
 def column_pose_difference(view: ColumnFeatures, current: ColumnFeatures) -> ColumnEstimate | None:
