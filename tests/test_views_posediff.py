@@ -108,6 +108,28 @@ def test_column_ranges_rarely_take_a_far_wall_for_floor(world):
     assert bad / known < 0.025
 
 
+def test_free_ranges_are_zero_at_near_walls_and_unbounded_past_the_far_ones(world):
+    """The free floor per column (what estimator 11's free-floor test reads): 0 where the
+    wall stands nearer than the image's bottom row shows (the floor edge below the image),
+    infinite past :data:`~core.views.outline.RHO_MAX`, and the known ranges elsewhere."""
+    from core.geometry import cast_rays
+    from core.views.outline import RHO_MAX, column_ranges, free_ranges, known_ranges
+    from core.views.panorama import COLUMN_RAD, FOCAL_PX, HEIGHT
+
+    nearest = FOCAL_PX / (HEIGHT // 2)  # camera heights: the bottom row's range
+    for pose in [(5.4, 10.0, 0.0), (4.0, 4.0, 0.5)]:  # beside room A's west wall; a corner
+        pano = render_panorama(world, pose, Lighting.neutral())
+        free = free_ranges(pano)
+        ang = pose[2] + np.arange(720) * COLUMN_RAD
+        dirs = np.stack([np.cos(ang), np.sin(ang)], axis=1)
+        truth = cast_rays(np.array(pose[:2]), dirs, world.segments.a, world.segments.b, 60.0)
+        near = truth.distance < 0.95 * nearest
+        assert near.sum() > 250 and np.all(free[near] == 0.0)
+        np.testing.assert_array_equal(known_ranges(free), column_ranges(pano))
+    far = truth.distance > 1.1 * RHO_MAX  # along the south corridor from its west end
+    assert far.sum() > 10 and np.all(np.isinf(free[far]))
+
+
 def test_distance_estimate_nearby(world):
     rng = np.random.default_rng(11)
     errs = []
@@ -369,3 +391,35 @@ def test_corridor_aliases_need_the_columns_support(world):
     for cur, view in [((14, 4), (12, 4)), ((11, 4), (12, 4)), ((22, 4), (20, 4))]:
         d = pose_difference(features(view), features(cur))
         assert d.feasible and not d.at_view, (cur, view)
+
+
+def test_free_floor_test_rejects_the_column_routes_aliases_through_walls(world, monkeypatch):
+    """Estimator 11: a far pair that the column check or the consensus makes feasible stays so
+    only where each panorama sees free floor towards the other pose. These three pairs of the
+    teaching experiment's capture poses lie behind walls (room A to the south corridor, B to A,
+    the Lab to B) and were feasible by the columns; the test removes them, and with the true
+    geometry it says the same, while it passes pairs in line of sight as far apart."""
+    from core.views import posediff as pd
+    from core.views.capture import capture_grid
+
+    cap = capture_grid(world, np.random.default_rng([0, 0]))  # the teaching experiment's
+    xy = np.round(cap.poses[:, :2]).astype(int)
+    at = {tuple(p): i for i, p in enumerate(xy.tolist())}
+
+    def truth(cur: tuple[int, int], view: tuple[int, int]) -> tuple[float, float, float]:
+        """(rotation, direction, distance) from the hidden poses; distances in camera
+        heights, which are metres here (the camera is 1 m above the floor)."""
+        (xk, yk, hk), (xi, yi, hi) = cap.poses[at[cur]], cap.poses[at[view]]
+        return _wrap(hi - hk), _wrap(np.arctan2(yi - yk, xi - xk) - hk), np.hypot(xi - xk, yi - yk)
+
+    for cur, view in [((13, 8), (7, 4)), ((14, 22), (9, 14)), ((20, 10), (9, 19))]:
+        v, c = extract_features(cap.panoramas[at[view]]), extract_features(cap.panoramas[at[cur]])
+        monkeypatch.setattr(pd, "FREE_FLOOR", False)
+        before = pd.pose_difference(v, c)
+        assert before.feasible and before.distance >= pd.FREE_FLOOR_MIN_DISTANCE, (cur, view)
+        monkeypatch.setattr(pd, "FREE_FLOOR", True)
+        assert not pd.pose_difference(v, c).feasible, (cur, view)
+        assert not pd.free_floor_between(v, c, *truth(cur, view)), (cur, view)
+    for cur, view in [((6, 4), (14, 4)), ((18, 6), (18, 13)), ((8, 10), (14, 12))]:
+        v, c = extract_features(cap.panoramas[at[view]]), extract_features(cap.panoramas[at[cur]])
+        assert pd.free_floor_between(v, c, *truth(cur, view)), (cur, view)

@@ -21,6 +21,8 @@ __all__ = [
     "CELL",
     "FIELD_HALF",
     "column_ranges",
+    "free_ranges",
+    "known_ranges",
     "gather",
     "outline_points",
     "rotate_points",
@@ -62,6 +64,30 @@ def column_ranges(panorama: np.ndarray, tol: int = FLOOR_TOL) -> np.ndarray:
         panorama: (120, 720) uint8 grey panorama.
         tol: grey levels within which a pixel matches its row's floor colour.
     """
+    return known_ranges(free_ranges(panorama, tol))
+
+
+def known_ranges(free: np.ndarray) -> np.ndarray:
+    """(W,) float32 the ranges of :func:`column_ranges` from the free ranges ``free`` of
+    :func:`free_ranges`: NaN where those are 0 or infinite."""
+    return np.where((free > 0) & np.isfinite(free), free, np.nan).astype(np.float32)
+
+
+def free_ranges(panorama: np.ndarray, tol: int = FLOOR_TOL) -> np.ndarray:
+    """(W,) float32 how far the floor is seen free in each column, camera heights: the
+    floor edge's range (:func:`column_ranges`), 0 where the edge is below the image (a wall
+    nearer than the image shows) and infinite where the floor reaches the horizon or the
+    range exceeds :data:`RHO_MAX` (nothing seen to stand in the way)."""
+    run = _floor_run(panorama, tol)
+    rho = _edge_range(run)
+    rho[rho > RHO_MAX] = np.inf
+    rho[run == 0] = 0.0
+    return rho.astype(np.float32)
+
+
+def _floor_run(panorama: np.ndarray, tol: int) -> np.ndarray:
+    """(W,) int64 rows of floor above the image bottom in each column (HEIGHT // 2 where
+    the floor reaches the horizon); see :func:`column_ranges`."""
     half = HEIGHT // 2
     up = panorama[half:][::-1].astype(np.int16)  # (60, W), row 0 = image bottom
     run = np.full(up.shape[1], half, dtype=np.int64)  # floor rows above the bottom
@@ -79,11 +105,15 @@ def column_ranges(panorama: np.ndarray, tol: int = FLOOR_TOL) -> np.ndarray:
         if len(cols) == 0:
             break
         grey_below = grey
-    v = (half - run).astype(np.float64)  # edge offset below the horizon, pixels
+    return run
+
+
+def _edge_range(run: np.ndarray) -> np.ndarray:
+    """(W,) float64 ``f / v`` for the floor edge ``v = HEIGHT // 2 - run`` pixels below the
+    horizon; infinite where the floor reaches the horizon (``v = 0``)."""
+    v = (HEIGHT // 2 - run).astype(np.float64)  # edge offset below the horizon, pixels
     with np.errstate(divide="ignore"):
-        rho = FOCAL_PX / v
-    rho[(run == 0) | (v <= 0) | (rho > RHO_MAX)] = np.nan
-    return rho.astype(np.float32)
+        return FOCAL_PX / v
 
 
 def outline_points(rho: np.ndarray) -> np.ndarray:

@@ -35,7 +35,13 @@ only calibration used):
    Where the columns put the view nearer than :data:`CONSENSUS_NEAR` camera heights, the
    features' direction is also sought at the *columns'* rotation (the features' own rotation
    is the weak part across a doorway: right for 0.34 of the door links, the columns' for
-   0.47), and agreement there counts too.
+   0.47), and agreement there counts too. A pair these two column routes make feasible at
+   least :data:`FREE_FLOOR_MIN_DISTANCE` camera heights apart must also pass the
+   *free-floor test* (:data:`FREE_FLOOR`, :func:`free_floor_between`): each panorama sees
+   free floor towards the other pose for :data:`FREE_FLOOR_FRACTION` of the distance. The
+   column routes link aliases through walls (room A's shape seen in the Lab's; on the
+   built-in map, of the 357 feasible capture pairs without line of sight, the consensus made
+   230 and the column check 63); the test removes 127 of them and 18 others.
 4. **Distance, from dense column ranges.** The floor is flat and every wall, door or can
    stands on it, so in each column the *floor edge* (the first pixel above the image bottom
    that is not its row's floor grey) lies ``v = f c / rho`` pixels below the horizon:
@@ -85,12 +91,20 @@ from core.views.columns import (
     column_pose_difference,
 )
 from core.views.hamming import hamming_left, hamming_right, mutual_nearest, scratch
-from core.views.outline import column_ranges, outline_points, score_fields, slide_outline
+from core.views.outline import (
+    column_ranges,
+    free_ranges,
+    known_ranges,
+    outline_points,
+    score_fields,
+    slide_outline,
+)
 from core.views.panorama import COLUMN_RAD, HEIGHT, WIDTH
 
 __all__ = [
     "ESTIMATOR_VERSION",
     "CONSENSUS",
+    "FREE_FLOOR",
     "INLIER_DEG",
     "MIN_INLIERS",
     "MIN_INLIER_FRACTION",
@@ -107,6 +121,7 @@ __all__ = [
     "match_features",
     "estimate_rotation",
     "estimates_agree",
+    "free_floor_between",
     "view_similarity",
     "pose_difference",
     "pose_from_matches",
@@ -151,6 +166,19 @@ CONSENSUS_NEAR = 2.0
 columns' rotation. Across a doorway (1-1.4 m) this links the corridor to door A for every one
 of 12 drawn pairs of headings (the features' own rotation: 8 of 12); over all pairs of the
 built-in map it adds 91 feasible pairs, 0.3% more of them without line of sight."""
+FREE_FLOOR = True
+"""Whether, by default, a far pair that the column check or the consensus makes feasible
+must also pass the free-floor test (:func:`free_floor_between`; the module docstring, 3)."""
+FREE_FLOOR_MIN_DISTANCE = 3.5
+"""Camera heights: the free-floor test applies to the column routes' pairs at least this far
+apart (nearer, a doorway's jamb or a corner hides the floor between the two poses from one of
+them, and the test would cut the links through doors)."""
+FREE_FLOOR_FRACTION = 0.6
+"""Fraction of the estimated distance that each panorama must see free floor for, towards
+the other pose (the distance is a rough estimate; a little farther than half the way)."""
+FREE_FLOOR_COLUMNS = 2
+"""Columns on either side of the estimated bearing (about 1 degree each) over which the
+largest free range counts."""
 MIN_SUPPORTING_COLUMNS = 1
 """Geometric columns (:mod:`core.views.columns`) that the column check's best hypothesis must
 fit for a pair the *features* find feasible to stay feasible (with :data:`COLUMN_CHECK`),
@@ -169,7 +197,7 @@ nothing to vote with, and its silence there is no evidence. On the paper-like fl
 features' links along it were lost (the Lab's homing bound fell from 0.988 to 0.435). On the
 built-in map, 2.4% of the capture poses have fewer than 6; with 6 the rule rejects 40 of the
 77 corridor aliases (51 without it) and loses 16 right pairs (49)."""
-ESTIMATOR_VERSION = "10"
+ESTIMATOR_VERSION = "11"
 """Names what :func:`pose_difference` computes, for caches of its estimates: change it
 with anything that changes an estimate (3: features, floor outline and column check; 4: the
 floor grey of a row voted by the columns still showing floor; 5: the features' and the
@@ -180,7 +208,8 @@ ties in the column check broken by index, transcendental results rounded,
 :data:`MIN_SUPPORTING_COLUMNS`, where the columns can judge, :data:`MIN_JUDGING_COLUMNS`;
 10: independent of the BLAS kernel picked for the CPU -- no matrix products or BLAS norms of
 inexact floats, the column profiles rounded so that their product is exact,
-:data:`core.views.columns.PROFILE_QUANTUM`)."""
+:data:`core.views.columns.PROFILE_QUANTUM`; 11: the column routes' far pairs pass the
+free-floor test, :data:`FREE_FLOOR`)."""
 AT_VIEW_DISTANCE = 0.5
 """Estimated distance (camera heights) below which the robot is at the view."""
 
@@ -219,6 +248,9 @@ class PanoramaFeatures:
         detail_fft: (W // 2 + 1,) complex128 real FFT of the high-passed, unit-norm mean
             column profile: the place's fine structure with the slow lighting removed.
         wall_columns: the column profiles at known ranges (:mod:`core.views.columns`).
+        free: (W,) float32 how far the floor is seen free per column (camera heights; 0 at
+            a near wall, infinite where nothing bounds it:
+            :func:`core.views.outline.free_ranges`); None skips :data:`FREE_FLOOR`.
     """
 
     profile: np.ndarray
@@ -234,6 +266,7 @@ class PanoramaFeatures:
     _fields: dict = field(default_factory=dict, compare=False, repr=False)
     """What is built once on demand: the score fields and the Hamming operands."""
     wall_columns: ColumnFeatures | None = None
+    free: np.ndarray | None = None
 
     def fields(self) -> tuple[np.ndarray, np.ndarray]:
         """(coarse, fine) (2 FIELD_HALF, 2 FIELD_HALF) float32 score fields of the floor
@@ -320,7 +353,8 @@ def extract_features(panorama: np.ndarray) -> PanoramaFeatures:
         cols, rows, desc = cols[keep], pts[keep, 1] + 0.5 - HEIGHT / 2.0, desc[keep]
     right = hamming_right(np.unpackbits(desc, axis=1))
     bits, popcount = right[:-3].T, right[-3]
-    rho = column_ranges(panorama)
+    free = free_ranges(panorama)
+    rho = known_ranges(free)
     pts = outline_points(rho)
     return PanoramaFeatures(
         prof.astype(np.float32),
@@ -335,6 +369,7 @@ def extract_features(panorama: np.ndarray) -> PanoramaFeatures:
         _detail_fft(panorama),
         {"r": right},
         column_features(panorama, rho),
+        free,
     )
 
 
@@ -734,6 +769,12 @@ def with_column_estimate(
     dist = float(np.hypot(*col.translation))
     at = bool(dist < AT_VIEW_DISTANCE and view_similarity(view, current) >= AT_VIEW_SIMILARITY)
     direction = stable.arctan2(col.translation[1], col.translation[0])
+    if (
+        FREE_FLOOR
+        and dist >= FREE_FLOOR_MIN_DISTANCE
+        and not free_floor_between(view, current, col.rotation, direction, dist)
+    ):
+        return est
     return replace(
         est,
         rotation=col.rotation,
@@ -764,6 +805,44 @@ def estimates_agree(est: PoseDiff, col: ColumnEstimate) -> bool:
         abs(wrap_angle(est.rotation - col.rotation)) < np.radians(CONSENSUS_ROTATION_DEG)
         and abs(wrap_angle(est.direction - col_direction)) < np.radians(CONSENSUS_DIRECTION_DEG)
     )
+
+
+def free_floor_between(
+    view: PanoramaFeatures,
+    current: PanoramaFeatures,
+    rotation: float,
+    direction: float,
+    distance: float,
+) -> bool:
+    """Whether each panorama sees the floor free towards the other pose for at least
+    :data:`FREE_FLOOR_FRACTION` of ``distance``: the largest free range
+    (:attr:`PanoramaFeatures.free`) within :data:`FREE_FLOOR_COLUMNS` columns of
+    ``direction`` in the current panorama, and of the reverse bearing
+    ``direction + pi - rotation`` in the stored view. A wall between the two poses stands
+    nearer than that in one of them: the pair was an alias (two rooms or corridors alike)
+    seen through the wall. True where either panorama has no free ranges.
+
+    Args:
+        view, current: the stored view's and the current panorama's features.
+        rotation: theta_i - theta_k, radians.
+        direction: bearing of the view's position in the current frame, radians.
+        distance: estimated distance to the view, camera heights.
+    """
+    if view.free is None or current.free is None:
+        return True
+    need = FREE_FLOOR_FRACTION * distance
+    return bool(
+        _free_towards(current.free, direction) >= need
+        and _free_towards(view.free, direction + np.pi - rotation) >= need
+    )
+
+
+def _free_towards(free: np.ndarray, bearing: float) -> float:
+    """Largest of the (W,) free ranges ``free`` within :data:`FREE_FLOOR_COLUMNS` columns of
+    ``bearing`` (radians, in the panorama's frame)."""
+    j = int(np.rint(bearing / COLUMN_RAD))
+    cols = np.arange(j - FREE_FLOOR_COLUMNS, j + FREE_FLOOR_COLUMNS + 1) % WIDTH
+    return float(free[cols].max())
 
 
 def _with_geometry(view: PanoramaFeatures, current: PanoramaFeatures, est: PoseDiff) -> PoseDiff:
