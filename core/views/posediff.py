@@ -755,8 +755,11 @@ def with_column_estimate(
     view, with the features at its own rotation (``bearings``: :func:`match_bearings`; None
     skips that); otherwise ``col``'s
     rotation, direction and distance, with its agreeing columns as ``inliers`` and agreeing
-    over geometric columns as ``fraction``. :func:`pose_difference` is this with the column
-    check computed for every pair whose verdict it can change."""
+    over geometric columns as ``fraction`` -- except where ``col`` puts the view at least
+    :data:`FREE_FLOOR_MIN_DISTANCE` away and the free-floor test fails
+    (:func:`free_floor_between`, with :data:`FREE_FLOOR`): then ``est``.
+    :func:`pose_difference` is this with the column check computed for every pair whose
+    verdict it can change."""
     if est.feasible:
         supported = col is not None and col.geometric >= MIN_SUPPORTING_COLUMNS
         return est if supported or not _columns_judge(current) else replace(est, feasible=False)
