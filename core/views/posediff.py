@@ -177,8 +177,8 @@ FREE_FLOOR_FRACTION = 0.6
 """Fraction of the estimated distance that each panorama must see free floor for, towards
 the other pose (the distance is a rough estimate; a little farther than half the way)."""
 FREE_FLOOR_COLUMNS = 2
-"""Columns on either side of the estimated bearing (about 1 degree each) over which the
-largest free range counts."""
+"""Columns on either side of the estimated bearing (half a degree each: +-1 degree) over
+which the largest free range counts."""
 MIN_SUPPORTING_COLUMNS = 1
 """Geometric columns (:mod:`core.views.columns`) that the column check's best hypothesis must
 fit for a pair the *features* find feasible to stay feasible (with :data:`COLUMN_CHECK`),
