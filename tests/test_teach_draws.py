@@ -25,7 +25,7 @@ def _draw(seed: int, per_seed: dict[str, list[float]], planner: float) -> dict:
         "params": {"epochs": 50},
         "feasible_per_pose_mean": 2.0 + seed,
         "poses_without_feasible_view": 10 * seed,
-        "posediff": {"false_feasibility_rate": 0.01 * seed},
+        "posediff": {"false_feasibility_rate": 0.01 * seed, "without_line_of_sight_rate": 0.02},
         "tasks": {
             "A": {
                 "planner_success": planner,
@@ -71,6 +71,7 @@ def test_the_summary_pools_the_draws_by_hand() -> None:
     assert a["planner_success"] == pytest.approx(0.8)
     assert [d["poses_without_feasible_view"] for d in s["draws"]] == [30, 40, 50]
     assert [d["false_feasibility_rate"] for d in s["draws"]] == [0.03, 0.04, 0.05]
+    assert [d["without_line_of_sight_rate"] for d in s["draws"]] == [0.02] * 3
 
 
 def test_one_draw_has_no_standard_error() -> None:
@@ -124,7 +125,7 @@ def test_two_capture_draws_are_run_and_summarised(
             assert failing == pytest.approx((1 - r["success_rate"]) * d["n_capture"], abs=0.05)
     assert (tmp_path / "capture_seed_1" / "failures.png").stat().st_size > 10_000
     report = (tmp_path / "report.md").read_text()
-    assert re.search(r"^\| 2 \| [0-9.]+ \(\d+\) \| [0-9.]+ \| ", report, re.M), report
+    assert re.search(r"^\| 2 \| [0-9.]+ \(\d+\) \| [0-9.]+ / [0-9.]+ \| ", report, re.M), report
     assert "| runs at 0.95 or more | | | " in report
     assert (tmp_path / "draws.png").stat().st_size > 10_000
     # the second draw again, alone, into its folder: every estimate read back, same figures

@@ -336,3 +336,43 @@ def test_episodes_that_end_at_the_goal_leave_the_rooms_inner_views_untaught(pape
         stayed = train_task(areas, teacher, np.random.default_rng([0, 7, 0]))
         assert np.all(stayed.values[inner] > 1.0), task
         assert stayed.success[-1] >= 0.95, task
+
+
+def test_posediff_quality_counts_the_pairs_behind_walls_and_those_pointing_wrong(paper_plan):
+    """The reported false-feasibility figures against a hand count: the hidden poses' own
+    estimates (every pair in line of sight feasible, the true bearing) have neither; then
+    ``k`` pairs behind walls made feasible count in ``without_line_of_sight_rate`` only, and
+    ``m`` in-sight pairs turned round count in ``false_feasibility_rate`` only."""
+    from dataclasses import replace
+
+    import numpy as np
+
+    from core.experiments.teach import oracle_estimates, posediff_quality
+    from core.views.cache import MemoryPoseDiffCache
+
+    world, capture, views, sight = paper_plan
+    estimate = oracle_estimates(world, capture, views, 1e3, sight)
+    cache = MemoryPoseDiffCache()
+    for s in range(len(capture)):
+        for v, ci in enumerate(views):
+            cache.put(s, int(ci), estimate(s, v))
+    clean = posediff_quality(capture, views, cache, sight)
+    assert clean["feasible_pairs"] == int(sight.sum())
+    assert clean["false_feasibility_rate"] == 0.0
+    assert clean["without_line_of_sight_rate"] == 0.0
+    assert "without_line_of_sight_rate" not in posediff_quality(capture, views, cache)
+
+    hidden = np.argwhere(~sight)[:: max(1, int((~sight).sum()) // 40)][:40]
+    for s, v in hidden:  # behind a wall, pointing the true way: aliases through walls
+        cache.put(int(s), int(views[v]), replace(estimate(s, v), feasible=True))
+    xy = capture.poses[:, :2]
+    far = [(s, v) for s, v in np.argwhere(sight) if np.hypot(*(xy[views[v]] - xy[s])) > 1.0][:25]
+    for s, v in far:  # in sight, the direction turned round
+        est = estimate(s, v)
+        cache.put(int(s), int(views[v]), replace(est, direction=est.direction + np.pi))
+    q = posediff_quality(capture, views, cache, sight)
+    feasible = int(sight.sum()) + len(hidden)
+    assert len(hidden) == 40 and len(far) == 25
+    assert q["feasible_pairs"] == feasible
+    assert q["without_line_of_sight_rate"] == pytest.approx(40 / feasible)
+    assert q["false_feasibility_rate"] == pytest.approx(25 / feasible)

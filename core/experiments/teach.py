@@ -136,19 +136,28 @@ def experiment_views(
     return world, capture, views
 
 
-def posediff_quality(capture, views, cache) -> dict[str, float]:
-    """Direction error and false-feasibility rate of the cached estimates vs hidden poses
-    (``cache`` keyed by capture poses: ``(current, views[v])``)."""
-    errs, feas, false, n = [], 0, 0, 0
+def posediff_quality(
+    capture: CaptureSet, views: np.ndarray, cache, sight: np.ndarray | None = None
+) -> dict[str, float]:
+    """Direction error and false-feasibility rates of the cached estimates vs hidden poses
+    (``cache`` keyed by capture poses: ``(current, views[v])``).
+
+    ``false_feasibility_rate`` counts the feasible pairs whose direction is more than 45
+    degrees off; with ``sight`` ((N, V) bool, :func:`views_in_sight`),
+    ``without_line_of_sight_rate`` counts those whose view stands behind a wall (most of
+    them point roughly the right way: the aliases seen through walls), both over the
+    feasible pairs."""
+    errs, feas, false, n, hidden = [], 0, 0, 0, 0
     derr, at_ok, at_n = [], 0, 0
     p = capture.poses
     for s in range(len(capture)):
-        for ci in views:
+        for v, ci in enumerate(views):
             d = cache.get(s, int(ci))
             n += 1
             if not d.feasible:
                 continue
             feas += 1
+            hidden += int(sight is not None and not sight[s, v])
             delta = p[ci, :2] - p[s, :2]
             if d.at_view:
                 at_n += 1
@@ -162,7 +171,7 @@ def posediff_quality(capture, views, cache) -> dict[str, float]:
             errs.append(np.degrees(e))
             false += int(e > np.radians(45.0))
     errs_a = np.array(errs) if errs else np.array([np.nan])
-    return {
+    out = {
         "pairs": n,
         "feasible_pairs": feas,
         "direction_error_deg_median": float(np.nanmedian(errs_a)),
@@ -172,6 +181,9 @@ def posediff_quality(capture, views, cache) -> dict[str, float]:
         "at_view_pairs": at_n,
         "at_view_correct_rate": at_ok / max(at_n, 1),
     }
+    if sight is not None:
+        out["without_line_of_sight_rate"] = hidden / max(feas, 1)
+    return out
 
 
 def views_in_sight(world: World, capture: CaptureSet, views: np.ndarray) -> np.ndarray:
@@ -487,10 +499,10 @@ def run_draw(
         else:
             cache.flush()
     _log(f"pose differences ready ({done} computed, {time.perf_counter() - t0:.1f} s)")
-    quality = posediff_quality(capture, views, cache)
+    sight = views_in_sight(world, capture, views)
+    quality = posediff_quality(capture, views, cache, sight)
     image_world = build_view_world(capture, views, lambda s, v: cache.get(s, int(views[v])),
                                    move=args.move)  # fmt: skip
-    sight = views_in_sight(world, capture, views)
     ideal = oracle_estimates(world, capture, views, args.oracle_radius, sight)
     ideal_world = build_view_world(capture, views, ideal, move=args.move)
     variants = area_variants(image_world, ideal_world, sight)

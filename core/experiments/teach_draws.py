@@ -112,6 +112,7 @@ def summarise_draws(draws: Sequence[dict]) -> dict[str, object]:
                 "feasible_per_pose_mean": d["feasible_per_pose_mean"],
                 "poses_without_feasible_view": d["poses_without_feasible_view"],
                 "false_feasibility_rate": d["posediff"]["false_feasibility_rate"],
+                "without_line_of_sight_rate": d["posediff"].get("without_line_of_sight_rate"),
             }
             for d in draws
         ],
@@ -145,8 +146,8 @@ def _report(summary: dict) -> str:
         "*planner*: each view valued by minus its path length to the room (what the draw's "
         "areas allow).",
         "",
-        "| seed | views feasible per pose (poses with none) | false feasibility |"
-        + "".join(f" {t} |" for t in summary["tasks"]),
+        "| seed | views feasible per pose (poses with none) | feasible but more than 45 "
+        "degrees off / without line of sight |" + "".join(f" {t} |" for t in summary["tasks"]),
         "| --- | --- | --- |" + " --- |" * len(summary["tasks"]),
     ]
     for i, draw in enumerate(summary["draws"]):
@@ -156,10 +157,11 @@ def _report(summary: dict) -> str:
                 f"{p['success_rate_per_draw'][i]:.3f}" for p in entry["policies"].values()
             )
             cells += f" {pols}, planner {entry['planner_success_per_draw'][i]:.3f} |"
+        hidden = draw.get("without_line_of_sight_rate")
         lines.append(
             f"| {draw['seed']} | {draw['feasible_per_pose_mean']:.2f} "
-            f"({draw['poses_without_feasible_view']}) | {draw['false_feasibility_rate']:.3f} |"
-            + cells
+            f"({draw['poses_without_feasible_view']}) | {draw['false_feasibility_rate']:.3f} / "
+            f"{'-' if hidden is None else f'{hidden:.3f}'} |" + cells
         )
     names = " / ".join(next(iter(summary["tasks"].values()))["policies"])
     epochs = summary["epochs"]
