@@ -145,8 +145,8 @@ def posediff_quality(
     ``false_feasibility_rate`` counts the feasible pairs whose direction is more than 45
     degrees off; with ``sight`` ((N, V) bool, :func:`views_in_sight`),
     ``without_line_of_sight_rate`` counts those whose view stands behind a wall (most of
-    them point roughly the right way: the aliases seen through walls), both over the
-    feasible pairs."""
+    them point roughly the right way: the aliases seen through walls; a line through a
+    wall's very end counts as blocked too), both over the feasible pairs."""
     errs, feas, false, n, hidden = [], 0, 0, 0, 0
     derr, at_ok, at_n = [], 0, 0
     p = capture.poses
