@@ -112,7 +112,7 @@ def summarise_draws(draws: Sequence[dict]) -> dict[str, object]:
                 "feasible_per_pose_mean": d["feasible_per_pose_mean"],
                 "poses_without_feasible_view": d["poses_without_feasible_view"],
                 "false_feasibility_rate": d["posediff"]["false_feasibility_rate"],
-                "without_line_of_sight_rate": d["posediff"].get("without_line_of_sight_rate"),
+                "without_line_of_sight_rate": d["posediff"]["without_line_of_sight_rate"],
             }
             for d in draws
         ],
@@ -157,11 +157,10 @@ def _report(summary: dict) -> str:
                 f"{p['success_rate_per_draw'][i]:.3f}" for p in entry["policies"].values()
             )
             cells += f" {pols}, planner {entry['planner_success_per_draw'][i]:.3f} |"
-        hidden = draw.get("without_line_of_sight_rate")
         lines.append(
             f"| {draw['seed']} | {draw['feasible_per_pose_mean']:.2f} "
             f"({draw['poses_without_feasible_view']}) | {draw['false_feasibility_rate']:.3f} / "
-            f"{'-' if hidden is None else f'{hidden:.3f}'} |" + cells
+            f"{draw['without_line_of_sight_rate']:.3f} |" + cells
         )
     names = " / ".join(next(iter(summary["tasks"].values()))["policies"])
     epochs = summary["epochs"]
